@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
+from skingim.connectivity import canonical_faces
 from skingim.decoder import Decoder
 from skingim.encoder import encode_animation
 from skingim.errors import FormatError
@@ -58,10 +59,14 @@ def twist():
 
 
 def _one_hot_vertices(dec: Decoder) -> np.ndarray:
-    """Output vertices that are exactly one texel (seam vertices) in an "original" stream."""
+    """Output vertices that are exactly one seam texel (seam vertices) in an "original" stream."""
     M = dec.map.tocsr()
     M.eliminate_zeros()
-    return np.flatnonzero((np.diff(M.indptr) == 1) & np.isclose(M.max(axis=1).toarray().ravel(), 1.0))
+    one = (np.diff(M.indptr) == 1) & np.isclose(M.max(axis=1).toarray().ravel(), 1.0)
+    seam_texel = np.zeros(M.shape[1], dtype=bool)
+    seam_texel[dec.lin >= dec.gim.seam_row * dec.gim.width] = True
+    first = M.indices[np.minimum(M.indptr[:-1], len(M.indices) - 1)]
+    return np.flatnonzero(one & seam_texel[first])
 
 
 def test_poses_quantization_bound():
@@ -87,7 +92,8 @@ def test_roundtrip_cow_error_bounds(cow, cow_sgim):
     assert summary["frames"] == 10 and summary["vertices"] == cow.n_vertices
     with Decoder(out) as d:
         assert d.n_frames == 10 and d.n_vertices == cow.n_vertices
-        assert np.array_equal(d.faces, cow.F)  # connectivity original keeps the input's faces
+        # connectivity original keeps the input's triangles and winding, in canonical order
+        assert np.array_equal(d.faces, canonical_faces(cow.F))
         Y = np.stack(list(d.frames()))
         Ys = np.stack(list(d.frames(dt=False)))
         part = np.stack(list(d.frames(3, 5)))
@@ -102,12 +108,16 @@ def test_roundtrip_cow_error_bounds(cow, cow_sgim):
         mean.append(h["mean_pct"])
         mx.append(h["max_pct"])
         mean_s.append(ev.compare(Ys[f], cow.F, diag=diag)["mean_pct"])
-    # measured (W=64, 8 bones, svtav1 crf 30): mean about 0.05, max about 0.6 (GIM resampling)
-    assert max(mean) < 0.12
-    assert max(mx) < 1.5
-    assert np.mean(mean) < np.mean(mean_s)  # the DT improves on skinning alone
-    vert = np.linalg.norm(Y - cow.P, axis=2).max() / diag * 100
-    assert vert < 2.0  # measured 1.3 (W=64: coarse reconstruction of the cow)
+    # measured (W=64, 8 bones, svtav1 crf 55), percent of the whole diagonal: mean 0.014 .. 0.031
+    # (skinning only 0.016 .. 0.32), max 0.20 .. 0.23
+    assert max(mean) < 0.05
+    assert max(mx) < 0.3
+    assert np.mean(mean) < 0.5 * np.mean(mean_s)  # the DT improves on skinning alone
+    # the output-vertex corrections keep every vertex within 0.3 % of its frame's diagonal
+    fd = np.linalg.norm(cow.P.max(axis=1) - cow.P.min(axis=1), axis=1)
+    vert = np.linalg.norm(Y - cow.P, axis=2).max(axis=1) / fd * 100
+    assert vert.max() <= 0.3 * 1.0001
+    assert vert.max() > 0.1  # the bound is reached, not trivially met
 
 
 def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
@@ -199,7 +209,7 @@ def test_cli_encode_decode_eval_json(cow, tmp_path, capsys):
     assert dec["frames"] == 2
     with np.load(tmp_path / "dec.npz") as z:
         assert z["vertices"].shape == (2, cow.n_vertices, 3)
-        np.testing.assert_array_equal(z["faces"], cow.F)
+        np.testing.assert_array_equal(z["faces"], canonical_faces(cow.F))
     assert main(["eval", str(src), str(out), "--json", "--no-progress"]) == 0
     ev = json.loads(capsys.readouterr().out.strip())
     for key in EVAL_KEYS + ENCODE_KEYS[:2]:
@@ -219,11 +229,10 @@ def test_target_error_bounds_every_texel(twist, tmp_path):
     s = encode_animation(anim, out, width=48, skinning="orcs", target_error=target,
                          connectivity="original")
     assert s["quality_search"] and s["quality"] in [int(q) for q in s["quality_search"]]
-    diag = anim.bbox_diagonal()
+    fd = np.linalg.norm(anim.P.max(axis=1) - anim.P.min(axis=1), axis=1).min()
     with Decoder(out) as dec:
         Y = np.stack(list(dec.frames()))
-        ids = _one_hot_vertices(dec)
-    err = np.linalg.norm(Y[:, ids] - anim.P[:, ids], axis=2).max() / diag * 100
+    err = np.linalg.norm(Y - anim.P, axis=2).max() / fd * 100  # every output vertex
     assert err <= target * 1.0001
 
 

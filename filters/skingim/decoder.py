@@ -10,20 +10,23 @@ decoded poses, the DT scales and the output faces. Each frame then costs one ski
 
 (the encoder wrote D = 0.5 + DT / (2 s), so the DT range [-s, s] maps to [0, 1]; c_ki are the
 closed-loop corrections of the `dt_fix` member for the few texels whose video error exceeded the
-encoder's threshold).
+encoder's threshold). With connectivity "original" an output vertex is v_j = sum_c b_jc p_(t_jc)
+over three texels t_jc, and the corrections apply to the output vertices instead.
 
 Members (names in the manifest's ``members``): rest ``mask`` (valid texels of the chart rows, packed
 bits), ``seam`` (seam strip triangles and excluded cells), ``mcgim`` (positions, `position_bits`),
 ``ism`` / ``wsm`` (skinning maps), optional ``cor`` (ORCS centers), ``faces`` / ``vertex_map``
 (connectivity "original"); stream ``poses``, ``dt_video``, ``dt_scales`` (float32 (k,3)), optional
-``dt_fix``. Manifest keys: ``format`` "skingim.sgim", ``format_version`` 1, ``gim`` (the geometry
+``dt_fix``. Manifest keys: ``format`` "skingim.sgim", ``format_version`` 2, ``gim`` (the geometry
 image main dict without its seam strings), ``rest`` (position_bits, strip/excluded counts,
 encodings), ``skeleton``, ``skinning`` (method, map_bits, centers), ``textures``, ``video`` (member,
 codec, quality, shape, frames, fps), ``stream`` (poses header, dt_scales, dt_fix step/threshold),
 ``connectivity``, ``original``, ``source`` (input counts, fps, diagonal), ``metadata``. Seam texels are
 single texels shared by both charts of a seam, so every seam vertex decodes to one position whatever
 the lossy video does to it. With connectivity "original" the output vertices are fixed barycentric
-combinations of reconstructed vertices (a sparse (n, nv) matrix), and the faces are the input's.
+combinations of reconstructed vertices (a sparse (n, nv) matrix, `skingim.connectivity`), the
+vertex numbering is the input's and the faces are the input's triangles in canonical order (each
+rotated to start at its smallest index, sorted); the ``seam`` member is then absent.
 
 Frames are produced one by one (`frames`); memory does not depend on the frame count beyond the
 poses and scales (a few dozen bytes per bone and frame).
@@ -44,10 +47,10 @@ from skingim.gim import GeometryImage, dequantize
 from skingim.poses import decode_poses
 from skingim.skinning.maps import decode_ism, decode_wsm
 
-__all__ = ["Decoder", "TexelSkinner", "FORMAT", "FORMAT_VERSION", "unpack_int_array"]
+__all__ = ["Decoder", "TexelSkinner", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "skingim.sgim"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def _qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -121,15 +124,6 @@ class TexelSkinner:
         from skingim.skinning.sparse import skin_sparse
 
         return skin_sparse(self.X, self.idx, self.w, R[None], T[None], "dqs")[0]
-
-
-def unpack_int_array(data: bytes, what: str) -> np.ndarray:
-    """zlib-compressed little-endian int32 deltas -> (p,) int64 (inverse of the encoder's packer)."""
-    try:
-        d = np.frombuffer(zlib.decompress(data), dtype="<i4")
-    except zlib.error as exc:
-        raise FormatError(f"{what}: corrupt data ({exc})") from None
-    return np.cumsum(d.astype(np.int64))
 
 
 def _get(m: dict, *keys):
@@ -212,28 +206,32 @@ class Decoder:
         if sc.size != 3 * k:
             raise FormatError(f"dt_scales holds {sc.size} values, expected {3 * k}")
         self.scales = sc.reshape(k, 3).astype(np.float64)
-        self.fixes = None
-        fx = _get(m, "stream").get("dt_fix")
-        if fx is not None:
-            self.fixes = decode_fixes(self.reader.read(fx["member"]), k, nv, float(fx["step"]))
         self.video = _get(m, "video")
         self.fps = float(self.video.get("fps", 30.0))
         self.connectivity = m.get("connectivity", "gim")
         if self.connectivity == "original":
+            from skingim.connectivity import decode_faces, decode_vertex_map
+
             o = _get(m, "original")
             n, mf = int(o["vertices"]), int(o["faces"])
-            F = unpack_int_array(self.reader.read("faces"), "faces")
-            if F.size != 3 * mf or (F.size and (F.min() < 0 or F.max() >= n)):
-                raise FormatError("original faces member is inconsistent")
-            self.faces = F.reshape(mf, 3)
-            vm = self.reader.read("vertex_map")
-            raw = np.frombuffer(zlib.decompress(vm), dtype=np.uint8) if vm else b""
-            self.map = _unpack_vertex_map(raw, n, nv)
+            self.faces, order = decode_faces(self.reader.read("faces"), str(o.get("face_encoding")), n, mf)
+            self.map = decode_vertex_map(self.reader.read("vertex_map"), n, self.lin, order)
             self.n_vertices = n
-        else:
+        elif self.connectivity == "gim":
             self.faces = gi.faces()
             self.map = None
             self.n_vertices = nv
+        else:
+            raise FormatError(f"unknown connectivity {self.connectivity!r}")
+        self.fixes = None
+        fx = _get(m, "stream").get("dt_fix")
+        if fx is not None:
+            # texel corrections (added before the vertex map) or output-vertex corrections (after)
+            self.fix_domain = fx.get("domain", "texel")
+            if self.fix_domain not in ("texel", "vertex"):
+                raise FormatError(f"unknown correction domain {self.fix_domain!r}")
+            bound = self.n_vertices if self.fix_domain == "vertex" else nv
+            self.fixes = decode_fixes(self.reader.read(fx["member"]), k, bound, float(fx["step"]))
 
     # ---------------------------------------------------------------------------------------------
     def skinned(self, k: int) -> np.ndarray:
@@ -270,10 +268,14 @@ class Decoder:
                 if f >= start:
                     D = img.reshape(-1, 3)[self.lin]
                     Y = self.skinned(f) + (D - 0.5) * (2.0 * self.scales[f])
-                    if self.fixes is not None:
+                    if self.fixes is not None and self.fix_domain == "texel":
                         ids, vals = self.fixes[f]
                         Y[ids] += vals
-                    yield self._out(Y)
+                    Y = self._out(Y)
+                    if self.fixes is not None and self.fix_domain == "vertex":
+                        ids, vals = self.fixes[f]
+                        Y[ids] += vals
+                    yield Y
                 f += 1
             if f < stop:
                 raise FormatError(f"{self.path}: DT video holds {f} frames, expected {k}")
@@ -289,21 +291,6 @@ class Decoder:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _unpack_vertex_map(raw: bytes, n: int, nv: int) -> sp.csr_matrix:
-    """Vertex map of connectivity "original": per output vertex 3 reconstructed-vertex ids (int32)
-    and 2 coefficients (uint16 round((b + 1) * 16384), the third is 1 minus them) -> sparse (n, nv)."""
-    need = n * (12 + 4)
-    if len(raw) != need:
-        raise FormatError(f"vertex map holds {len(raw)} bytes, expected {need}")
-    ids = np.frombuffer(raw[: 12 * n], dtype="<i4").reshape(n, 3).astype(np.int64)
-    b2 = np.frombuffer(raw[12 * n:], dtype="<u2").reshape(n, 2).astype(np.float64) / 16384.0 - 1.0
-    bary = np.concatenate([b2, 1.0 - b2.sum(axis=1, keepdims=True)], axis=1)
-    if ids.size and (ids.min() < 0 or ids.max() >= nv):
-        raise FormatError("vertex map refers to vertices outside the reconstruction")
-    rows = np.repeat(np.arange(n), 3)
-    return sp.csr_matrix((bary.ravel(), (rows, ids.ravel())), shape=(n, nv))
 
 
 # -------------------------------------------------------------------------------------------------
@@ -474,11 +461,13 @@ def read_rest_package(reader, m: dict):
     empty = __import__("base64").b64encode(zlib.compress(b"", 9)).decode("ascii")
     main["seam"] = {"strip_triangles": empty, "excluded_cells": empty}
     gi = GeometryImage.from_arrays(main, rgba.reshape(H, W, 4))
-    n_strip, n_exc = int(rp["strip_triangles"]), int(rp["excluded_cells"])
+    has_seam = "seam" in _get(m, "members")
+    n_strip, n_exc = (int(rp["strip_triangles"]), int(rp["excluded_cells"])) if has_seam else (0, 0)
     import lzma
 
     try:
-        raw = np.frombuffer(lzma.decompress(reader.read("seam")), dtype="<i4")
+        seam = reader.read("seam") if has_seam else lzma.compress(b"")
+        raw = np.frombuffer(lzma.decompress(seam), dtype="<i4")
     except lzma.LZMAError as exc:
         raise FormatError(f"seam table is corrupt: {exc}") from None
     if raw.size != 3 * n_strip + n_exc:

@@ -32,31 +32,41 @@ Per frame k:
   clipping, ``scale_quantile``, or a fixed ``dt_scale``); image D = 0.5 + DT / (2 s_DT) in [0, 1]
   (the decoder inverts it as (D - 0.5) * 2 s_DT, the paper's (DT - 0.5) * s_DT with s = 2 s_DT);
   invalid texels are filled by push-pull (`skingim.video.fill_invalid`), the frames video coded;
-* closed-loop corrections: the encoder decodes its own video and, for texels whose error still
-  exceeds ``max_texel_error`` (0.3 % of the diagonal by default), sends a correction quantized with
-  half that step (member ``dt_fix``): the codec's worst texels (chart borders, seam rows) no longer
-  set the maximum error, so the video can run at a much coarser quality (svtav1 crf 55).
+* closed-loop corrections: the encoder decodes its own video and, for texels (output vertices with
+  connectivity "original") whose error still exceeds ``max_texel_error`` (0.3 % of the smallest
+  frame's bbox diagonal by default, so that every frame stays within 0.3 % of its own diagonal),
+  sends a correction quantized with half that step (member ``dt_fix``): the codec's worst texels
+  (chart borders, seam rows) no longer set the maximum error, so the video can run at a much
+  coarser quality (svtav1 crf 55).
 
 Defaults (measured on horse_gallop, evaluation/bench_codec.py): LBS (its DT costs fewer bytes than
 ORCS's once corrected, and it needs no centers), width about one texel per input vertex,
 svtav1 crf 55, corrections above 0.3 %.
 
-``target_error`` sets the correction threshold (every texel of every frame then decodes within it
-of its exact target; the Hausdorff distance adds the geometry image's own sampling error) and picks
-the video quality: five qualities across the codec's range are encoded with their corrections and
-the one with the fewest bytes wins.
+``target_error`` sets the correction threshold and picks the video quality: five qualities across
+the codec's range are encoded with their corrections and the one with the fewest bytes wins. With
+connectivity "gim" every texel of every frame then decodes within it of its exact target (the
+Hausdorff distance adds the geometry image's own sampling error); with connectivity "original"
+every output vertex does, so the error bound is the user's.
 
-Connectivity "original": every input vertex is a fixed combination of three reconstructed
-vertices: a seam vertex is its seam texel (weight 1); any other vertex considers the 16 nearest
-reconstructed rest triangles and takes the one whose least-squares coefficients, fitted over up to
-16 sampled frames of texel targets, give the smallest worst-frame error. The input's faces are
-stored as zlib-compressed int32 deltas.
+Connectivity "original" (`skingim.connectivity`): every input vertex is a fixed combination of
+three reconstructed vertices: a seam vertex is its seam texel (weight 1); any other vertex
+considers the 16 nearest reconstructed rest triangles and takes the one whose least-squares
+coefficients, fitted over up to 16 sampled frames of texel targets, give the smallest worst-frame
+error. Vertices whose best combination still misses them by more than ``pin_above`` (0.5) times
+the correction threshold are pinned as exact seam texels and the geometry image is built once more.
+The faces travel through Draco (Edgebreaker, with the vertex numbering as an attribute); the map
+as texel indices and 1/16 coefficients; the strip table is left out (the output mesh is the
+input's). The corrections then act on the output vertices, after the map.
+
+Long animations: the decomposition fits its weights on at most ``decompose_frames`` evenly spaced
+frames (1.2 million vertex-frames, at least 100 frames) and then the transforms of every frame for
+those weights, in chunks.
 """
 
 from __future__ import annotations
 
 import time
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -80,15 +90,13 @@ DEFAULTS = {"width": None, "bones": 24, "skinning": "auto", "codec": "svtav1", "
             "connectivity": "gim", "centers": "texture", "position_bits": 12, "pose_bits": 12,
             "max_texel_error": 0.3}
 DEFAULT_QUALITY = {"svtav1": 55}
+# frames x vertices the decomposition works on at once (its memory is about 100 bytes per
+# vertex-frame): longer animations get their weights from evenly spaced frames
+DECOMPOSE_VERTEX_FRAMES = 1_200_000
 
 
 def _null(*a):
     pass
-
-
-def _pack_ints(a: np.ndarray) -> bytes:
-    d = np.diff(np.asarray(a, dtype=np.int64).ravel(), prepend=0).astype("<i4")
-    return zlib.compress(d.tobytes(), 9)
 
 
 def _load_skeleton(skeleton, anim: Animation) -> Skeleton:
@@ -116,7 +124,6 @@ def texel_correspondence(gi):
     return lin, tri, gi.bary.reshape(-1, 3)[lin]
 
 
-BARY_SCALE = 16384  # vertex-map barycentrics are stored as uint16 round((b + 1) * 16384): b in [-1, 3)
 
 
 def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np.ndarray,
@@ -136,7 +143,9 @@ def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np
 
     Returns
     -------
-    ids (n,3) int64 reconstructed vertex ids, bary (n,3) float64 (rows sum to one)
+    ids (n,3) int64 reconstructed vertex ids, bary (n,3) float64 (rows sum to one), err (n,) the
+    worst sampled-frame distance of each vertex from its combination (rest distance without targets;
+    0 for seam vertices)
     """
     from scipy.spatial import cKDTree
 
@@ -147,6 +156,7 @@ def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np
     ids = np.zeros((n, 3), dtype=np.int64)
     bary = np.zeros((n, 3))
     bary[:, 0] = 1.0
+    err = np.zeros(n)
     done = np.zeros(n, dtype=bool)
     sv = gi.seam_vertex
     if sv is not None:
@@ -189,7 +199,8 @@ def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np
         ub, vb = u[r, best], v[r, best]
         ids[todo] = Fr[fb]
         bary[todo] = np.stack([1.0 - ub - vb, ub, vb], axis=1)
-    return ids, bary
+        err[todo] = np.sqrt(dist[r, best]) if targets is None else dist[r, best]
+    return ids, bary, err
 
 
 def _closest_on_triangles(P, A, B, C):
@@ -231,6 +242,43 @@ def _closest_on_triangles(P, A, B, C):
     return best_u, best_v, best_d
 
 
+def _decompose_long(P, F, params, rest, max_frames: int, chunk: int = 64) -> Skeleton:
+    """SSDR on at most `max_frames` evenly spaced frames, then every frame's transforms for the
+    weights found (`skingim.decompose.fit_transforms`, started from the nearest fitted frame)."""
+    from skingim.decompose import decompose, fit_transforms
+
+    k = len(P)
+    if k <= max_frames:
+        return decompose(np.asarray(P, dtype=np.float64), F, params, progress=None, rest=rest).to_skeleton()
+    sub = np.unique(np.linspace(0, k - 1, max(2, int(max_frames))).round().astype(np.int64))
+    dec = decompose(np.asarray(P[sub], dtype=np.float64), F, params, progress=None,
+                    rest=P[0] if rest is None else rest)
+    skel = dec.to_skeleton()
+    b = skel.n_bones
+    R = np.empty((k, b, 3, 3))
+    T = np.empty((k, b, 3))
+    for a in range(0, k, chunk):
+        fr = np.arange(a, min(k, a + chunk))
+        near = sub[np.abs(sub[None, :] - fr[:, None]).argmin(axis=1)]
+        j = np.searchsorted(sub, near)
+        R[fr], T[fr] = fit_transforms(P[fr], dec.V, dec.W, dec.R[j], dec.T[j])
+    skel.R, skel.T = R, T
+    return skel
+
+
+def _rest_gim(V, F, width, lo, size, sample, position_bits, pin_vertices=None):
+    """The geometry image of the rest pose as the decoder sees it: (gi with positions re-quantized
+    to `position_bits` and a canonical strip, lin, tri, bary, X (nv,3) decoded rest positions)."""
+    gi = generate_gim(V, F, width, bbox=(lo, size), adapt=False, error_frames=sample,
+                      pin_vertices=pin_vertices)
+    L = (1 << int(position_bits)) - 1
+    Qb = np.rint(gi.Q.astype(np.float64) / QMAX * L).astype(np.int64)
+    gi.Q = np.where(gi.valid[..., None], requantize16(Qb, position_bits), 0).astype(np.uint16)
+    gi.strip = _canonical_strip(gi.strip)
+    lin, tri, bary = texel_correspondence(gi)
+    return gi, lin, tri, bary, gi.positions().reshape(-1, 3)[lin]
+
+
 def auto_width(n_vertices: int) -> int:
     """Default image width: about as many texels as input vertices (128 for horse_gallop's 8431),
     rounded up to a multiple of 16, within 64..512."""
@@ -245,6 +293,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
                      position_bits: int = 12, map_bits: int | None = None,
                      max_texel_error: float | None = 0.3, pose_bits: int = 12,
                      weight_threshold: float = 0.0, dt_scale: float | None = None,
+                     pin_above: float | None = 0.5, decompose_frames: int | None = None,
                      decompose_params=None, progress=None) -> dict:
     """Encode an animation into a `.sgim` file.
 
@@ -274,6 +323,15 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     weight_threshold : texel influences below it are dropped (default 0: keep 4)
     dt_scale : fixed DT scale s_DT in percent of the diagonal for every frame and axis (values beyond
         are clipped; the paper's setting), or None for the automatic per-frame scale
+    pin_above : connectivity "original": vertices whose best texel combination misses them by more
+        than pin_above times the correction threshold in a sampled frame are pinned as exact seam
+        texels (one more geometry image build); None disables (default 0.5)
+    decompose_frames : the decomposition fits its weights on at most this many evenly spaced
+        frames; the bone transforms of every frame are then fitted for those weights, in chunks
+        (time and memory of the static conversion no longer grow with the frame count beyond that).
+        None: `DECOMPOSE_VERTEX_FRAMES` // vertices, at least 100 (142 frames for horse_gallop;
+        measured on elastic_cow, 100 of its 204 frames raise the skinning-only mean HD from 0.101
+        to 0.138 %)
     dt : False writes a constant DT (skinning only; for tests and comparisons)
     decompose_params : skingim.decompose.DecomposeParams overriding `bones`
     progress : callback progress(done, total, message)
@@ -308,7 +366,9 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     if not out_path.parent.exists():
         raise SkingimError(f"{out_path.parent}: output folder does not exist")
     t0 = time.perf_counter()
-    P = np.asarray(anim.P, dtype=np.float64)
+    # frames stay in their own dtype (float32 from the readers): a long animation is not copied;
+    # each frame is promoted to float64 when it is used
+    P = np.asarray(anim.P)
     F = np.asarray(anim.F, dtype=np.int64)
     k, n = P.shape[:2]
     V = np.asarray(anim.rest_pose, dtype=np.float64)
@@ -326,14 +386,15 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         skel = anim.skeleton
         skel_source = "input"
     else:
-        from skingim.decompose import DecomposeParams, decompose
+        from skingim.decompose import DecomposeParams
 
         params = decompose_params or DecomposeParams(bones=min(int(bones), n), iterations=10)
         report(0, 4, "decomposition")
         td = time.perf_counter()
-        dec = decompose(P, F, params, progress=None, rest=anim.rest)
+        if decompose_frames is None:
+            decompose_frames = max(100, DECOMPOSE_VERTEX_FRAMES // max(n, 1))
+        skel = _decompose_long(P, F, params, anim.rest, decompose_frames)
         seconds_decompose = time.perf_counter() - td
-        skel = dec.to_skeleton()
         skel_source = "decomposition"
     if skinning == "auto":
         skinning = "lbs" if skel_source == "decomposition" else "orcs"
@@ -355,18 +416,50 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     # rest-pose errors, 0.62 with 8 frames in the estimate; mean 0.045 -> 0.048). Pinning the
     # worst-resampled vertices (over the rest and up to 8 frames) is kept: neutral to slightly better.
     sample = anim.P[np.unique(np.linspace(0, anim.n_frames - 1, min(8, anim.n_frames)).astype(int))]
-    gi = generate_gim(V, F, width, bbox=(lo, size), adapt=False, error_frames=sample)
-    H, W = gi.height, gi.width
     if not (8 <= int(position_bits) <= 16):
         raise SkingimError(f"position bits must be 8 to 16, got {position_bits}")
     L = (1 << int(position_bits)) - 1
-    Qb = np.rint(gi.Q.astype(np.float64) / QMAX * L).astype(np.int64)
-    gi.Q = np.where(gi.valid[..., None], requantize16(Qb, position_bits), 0).astype(np.uint16)
-    gi.strip = _canonical_strip(gi.strip)
-    lin, tri, bary = texel_correspondence(gi)
+    gi, lin, tri, bary, X = _rest_gim(V, F, width, lo, size, sample, position_bits)
+    # relative to the smallest frame diagonal, so that every frame keeps within the threshold in
+    # percent of its own diagonal (the Hausdorff figures are per frame)
+    frame_diag = float(np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1).min())
+    if target_error is not None:
+        max_texel_error = float(target_error)
+    tau = None if max_texel_error is None else float(max_texel_error) / 100.0 * frame_diag
+
+    vertex_map = faces_data = original_info = Mv = None
+    if connectivity == "original":
+        from skingim.connectivity import decode_vertex_map, encode_faces, encode_vertex_map
+
+        fs = np.unique(np.linspace(0, k - 1, min(k, 16)).round().astype(np.int64))
+        faces_data, face_encoding, order = encode_faces(F, n)
+
+        def vertex_map_of(gi, lin, tri, bary, X):
+            targets = np.stack([np.einsum("nc,nca->na", bary, P[f][F[tri]]) for f in fs])
+            ids, vb, err = original_vertex_map(gi, V, F, X, gi.faces(), targets,
+                                               P[fs].astype(np.float64))
+            return ids, vb, err
+
+        ids, vb, fit = vertex_map_of(gi, lin, tri, bary, X)
+        pinned = 0
+        if tau is not None and pin_above is not None:
+            # Vertices the texels cannot follow (their best combination of three misses them by
+            # more than pin_above * tau in a sampled frame) become exact seam texels: a texel
+            # costs less than a correction in most frames.
+            bad = np.flatnonzero(fit > float(pin_above) * tau)
+            if len(bad):
+                gi, lin, tri, bary, X = _rest_gim(V, F, width, lo, size, sample, position_bits, bad)
+                ids, vb, fit = vertex_map_of(gi, lin, tri, bary, X)
+                pinned = len(bad)
+        vertex_map = encode_vertex_map(ids, vb, order, lin)
+        # the (n, nv) matrix exactly as the decoder rebuilds it: the corrections are computed
+        # through it (closed loop)
+        Mv = decode_vertex_map(vertex_map, n, lin, order)
+        original_info = {"vertices": n, "faces": int(len(F)), "face_encoding": face_encoding,
+                         "map_encoding": "sorted-texels-lzma", "pinned": int(pinned)}
+    H, W = gi.height, gi.width
     Fv = F[tri]  # (nv,3)
     nv = len(lin)
-    X = gi.positions().reshape(-1, 3)[lin]  # decoded rest positions
 
     # --- skinning maps (closed loop)
     report(2, 4, "skinning maps")
@@ -405,17 +498,12 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     Rd, Td, qd = decode_poses(pose_bytes, pose_header)
 
     # --- connectivity original
-    vertex_map = None
-    if connectivity == "original":
-        fs = np.unique(np.linspace(0, k - 1, min(k, 16)).round().astype(np.int64))
-        targets = np.stack([np.einsum("nc,nca->na", bary, P[f][Fv]) for f in fs])
-        ids, vb = original_vertex_map(gi, V, F, X, gi.faces(), targets, P[fs])
-        b2 = np.clip(np.rint((vb[:, :2] + 1.0) * BARY_SCALE), 0, 65535).astype("<u2")
-        vertex_map = zlib.compress(ids.astype("<i4").tobytes() + b2.tobytes(), 9)
     Qt = np.rint(gi.Q.reshape(-1, 3)[lin].astype(np.float64) / QMAX * L).astype(np.int64)
+    # the strip table only serves the reconstructed mesh (and centers recomputed over it)
+    keep_seam = connectivity == "gim" or (skinning == "orcs" and centers == "recompute")
     rest_members = {
         "mask": encode_mask(gi.valid[: gi.chart_rows]),
-        "seam": _encode_seam(gi.strip, gi.excluded_cells),
+        "seam": _encode_seam(gi.strip, gi.excluded_cells) if keep_seam else None,
         "mcgim": encode_texture(*_split_texels(Qt, gi)),
         "ism": _lzma(np.ascontiguousarray(ism.T).tobytes()),
         "wsm": _lzma(np.ascontiguousarray(wsm.T).tobytes()),
@@ -427,9 +515,11 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     t1 = time.perf_counter()
     valid = gi.valid
 
+    def skinned(f: int) -> np.ndarray:
+        return skinner(Rd[f], Td[f], None if qd is None else qd[f])
+
     def residual(f: int) -> np.ndarray:
-        target = np.einsum("nc,nca->na", bary, P[f][Fv])
-        return target - skinner(Rd[f], Td[f], None if qd is None else qd[f])
+        return np.einsum("nc,nca->na", bary, P[f][Fv].astype(np.float64)) - skinned(f)
 
     scales = np.zeros((k, 3), dtype="<f4")
     eps = 1e-6 * diag + 1e-30
@@ -458,14 +548,12 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
             yield img
 
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
-    if target_error is not None:
-        max_texel_error = float(target_error)
-    tau = None if max_texel_error is None else float(max_texel_error) / 100.0 * diag
     step = None if tau is None else tau / 2.0
 
     def fixes(video_path: str, q) -> bytes:
-        """Closed-loop patches: decode the video as the decoder will and correct texels whose error
-        exceeds tau (quantized with step tau/2, so that their error stays within tau/2 * sqrt(3)/2)."""
+        """Closed-loop patches: decode the video as the decoder will and correct the texels (the
+        output vertices with connectivity "original") whose error exceeds tau, quantized with step
+        tau/2, so that their error stays within tau/2 * sqrt(3)/2."""
         from skingim.video import decode_video
 
         out = []
@@ -473,8 +561,11 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
             for f, img in enumerate(decode_video(fh, codec, (H, W))):
                 if f >= k:
                     break
-                D = residual(f) if dt else np.zeros((nv, 3))
-                err = D - (img.reshape(-1, 3)[lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
+                dec = (img.reshape(-1, 3)[lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
+                if Mv is not None:
+                    err = P[f].astype(np.float64) - Mv @ (skinned(f) + (dec if dt else 0.0))
+                else:
+                    err = (residual(f) if dt else 0.0) - dec
                 ids = np.flatnonzero(np.linalg.norm(err, axis=1) > tau)
                 out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
         return encode_fixes(out, k)
@@ -507,8 +598,9 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
             chosen_quality = best[1]
         video_bytes, fix_bytes = stream(chosen_quality, tmp_video)
         seconds_frames = time.perf_counter() - t1
-        manifest_video_fix = None if fix_bytes is None else {"member": "dt_fix", "step": step,
-                                                              "threshold": tau}
+        manifest_video_fix = None if fix_bytes is None else {
+            "member": "dt_fix", "step": step, "threshold": tau,
+            "domain": "vertex" if Mv is not None else "texel"}
         manifest = _manifest(locals())
         with ContainerWriter(out_path, manifest) as cw:
             _write_members(cw, locals())
@@ -548,7 +640,7 @@ def _manifest(v: dict) -> dict:
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "gim": {**gi.main_dict(), "seam": None},
+        "gim": {**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
         "rest": {"position_bits": int(position_bits), "strip_triangles": int(len(gi.strip)),
                  "excluded_cells": int(len(gi.excluded_cells)), "texture_encoding": "pred-lzma",
                  "map_encoding": "planes-lzma"},
@@ -576,10 +668,11 @@ def _manifest(v: dict) -> dict:
         "metadata": {"tool": "skingim", "width": width, "skeleton_source": skel_source,
                      "scale_quantile": scale_quantile, "quality_search": search},
     }
-    members = ["mask", "seam", "mcgim", "ism", "wsm"] + (["cor"] if cor_png is not None else [])
+    members = ["mask"] + (["seam"] if v["rest_members"]["seam"] is not None else [])
+    members += ["mcgim", "ism", "wsm"] + (["cor"] if cor_png is not None else [])
     if vertex_map is not None:
         members += ["faces", "vertex_map"]
-        manifest["original"] = {"vertices": n, "faces": int(len(F))}
+        manifest["original"] = v["original_info"]
     members += ["poses", "dt_video", "dt_scales"]
     if fix is not None:
         members.append("dt_fix")
@@ -590,11 +683,12 @@ def _manifest(v: dict) -> dict:
 
 def _write_members(cw, v: dict) -> None:
     for name in ("mask", "seam", "mcgim", "ism", "wsm"):
-        cw.add(name, v["rest_members"][name])
+        if v["rest_members"][name] is not None:
+            cw.add(name, v["rest_members"][name])
     if v["cor_png"] is not None:
         cw.add("cor", v["cor_png"])
     if v["vertex_map"] is not None:
-        cw.add("faces", _pack_ints(v["F"]))
+        cw.add("faces", v["faces_data"])
         cw.add("vertex_map", v["vertex_map"])
     cw.add("poses", v["pose_bytes"], section="stream")
     # The scales are known only once every frame went through the video encoder, so the stream

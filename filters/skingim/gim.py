@@ -92,6 +92,7 @@ class GeometryImage:
     bary: np.ndarray | None = None
     chart_of_texel: np.ndarray | None = None
     seam_vertex: np.ndarray | None = None
+    vertex_uv: np.ndarray | None = None
     normals: np.ndarray | None = None
     info: dict = field(default_factory=dict)
 
@@ -226,7 +227,7 @@ class GeometryImage:
 def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_options: dict | None = None,
                  padding: int = 1, normals: bool = False, bbox: tuple[np.ndarray, np.ndarray] | None = None,
                  adapt: bool = True, pin_fraction: float = 0.01, error_frames=None,
-                 progress=None) -> GeometryImage:
+                 pin_vertices=None, progress=None) -> GeometryImage:
     """Build the multi-chart geometry image of a triangle mesh.
 
     Parameters
@@ -247,6 +248,8 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     error_frames : optional (k',n,3) further poses of the same mesh; the resampling error that drives
         `adapt` and pinning is then the largest over the rest pose and these poses (an animation codec
         passes a few of its frames, so charts that bend are not shrunk for being flat at rest).
+    pin_vertices : optional source vertex ids to pin as exact seam texels as well (the codec's
+        connectivity "original" pins the vertices the texels cannot follow)
     progress : optional callback progress(done, total, message)
 
     Returns
@@ -299,6 +302,7 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
             mult[known] = np.clip(np.sqrt(e[known] / np.median(e[known])), 0.5, 2.0)
             gi = _build(V, F, vmap, Fa, UVa, chart0, width, padding, normals, bbox, report,
                         gi.info["chart_ids"], mult, error_frames=error_frames)
+    pin = np.zeros(0, dtype=np.int64)
     if pin_fraction > 0:
         # Vertices the grid resamples worst (tips, creases) are pinned as exact seam texels: those
         # above half the largest error, at most `pin_fraction` of the vertex count.
@@ -307,9 +311,15 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
             cap = max(1, int(pin_fraction * len(V)))
             order = np.argsort(-err)[:cap]
             pin = atlas_v[order[err[order] > 0.5 * err[order[0]]]]
-            gi = _build(V, F, vmap, Fa, UVa, chart0, width, padding, normals, bbox, report,
-                        gi.info["chart_ids"], gi.info["chart_scale"] if adapt else None, pin,
-                        error_frames=error_frames)
+    if pin_vertices is not None and len(pin_vertices):
+        pv = np.asarray(pin_vertices, dtype=np.int64)
+        if pv.min() < 0 or pv.max() >= len(V):
+            raise SkingimError("pinned vertex ids outside the mesh")
+        pin = np.union1d(pin, np.flatnonzero(np.isin(vmap, pv)))
+    if len(pin):
+        gi = _build(V, F, vmap, Fa, UVa, chart0, width, padding, normals, bbox, report,
+                    gi.info["chart_ids"], gi.info["chart_scale"] if adapt else None, pin,
+                    error_frames=error_frames)
     gi.info["seconds_charts"] = t_charts
     report(5, 5, "done")
     return gi
@@ -477,6 +487,11 @@ def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, 
     chart_full = np.full((H, width), -1, dtype=np.int64)
     chart_full[:H0] = chart_img
     seam_vertex = np.concatenate([seam_orig, np.full(len(extras), -1, dtype=np.int64)])
+    # atlas coordinates (texel units) of every source vertex in a chart (a boundary vertex: one of
+    # its charts'); NaN for vertices outside every chart
+    vertex_uv = np.full((len(V), 2), np.nan)
+    cvx = np.flatnonzero(chart_of_vertex >= 0)
+    vertex_uv[vmap[cvx]] = UVp[cvx]
 
     X = sample_vertex_attribute(V, F, tri_full, bary_full)
     Q = quantize(X, offset, size)
@@ -523,7 +538,7 @@ def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, 
         width=width, height=H, valid=valid_full, Q=Q, offset=offset, size=size, strip=strip,
         excluded_cells=excluded.astype(np.int64), chart_rows=H0, seam_row=seam_row, n_seam=n_seam,
         charts=n_charts, l2_stretch=float(stretch_all), chart_stretch=stretch_chart, tri=tri_full,
-        bary=bary_full, chart_of_texel=chart_full, seam_vertex=seam_vertex, normals=nrm,
+        bary=bary_full, chart_of_texel=chart_full, seam_vertex=seam_vertex, vertex_uv=vertex_uv, normals=nrm,
         info={"mirrored_charts": int(mirrored.sum()), "face_stretch": stretch_face,
               "loose_charts": int(dropped.sum()), "pinned_vertices": int(len(pin)),
               "vertex_error": (err_vertex, err),

@@ -123,9 +123,10 @@ def encode_poses(R: np.ndarray, T: np.ndarray, mode: str | None = None, bits: in
             q[f, flip] *= -1
         qi = np.clip(np.rint(q * qmax), -qmax, qmax).astype(np.int64)
         if centers is not None:
-            c = np.asarray(centers, dtype=np.float64).reshape(b, 3)
+            # 7 significant digits: short in the JSON header, and the decoder uses the same values
+            c = np.array([[float(f"{x:.7g}") for x in row] for row in np.reshape(centers, (b, 3))])
             T = T + np.einsum("kjab,jb->kja", R, c)
-            header["centers"] = [[float(x) for x in row] for row in c]
+            header["centers"] = c.tolist()
         lo = T.min(axis=(0, 1))
         hi = T.max(axis=(0, 1))
         span = np.where(hi - lo > 0, hi - lo, 1.0)

@@ -183,3 +183,28 @@ def test_more_bones_than_rigid_parts_terminates():
     dec = decompose(P, F, DecomposeParams(bones=12, iterations=3, smoothness=0.0))
     assert dec.W.shape[1] == 12
     assert dec.rmse_pct < 1e-6
+
+
+def test_transforms_of_unfitted_frames_follow_the_weights(datasets):
+    """A long animation: weights from every 4th frame, then every frame's transforms for them
+    (fit_transforms). The frames left out of the decomposition come out about as well as the
+    fitted ones, and better than their nearest fitted frame's transforms."""
+    from skingim.decompose import fit_transforms
+
+    with np.load(datasets / "elastic_cow" / "anim.npz") as z:
+        P = z["vertices"][:48].astype(np.float64)
+        F = z["faces"]
+    sub = np.arange(0, 48, 4)
+    dec = decompose(P[sub], F, DecomposeParams(bones=12, iterations=6))
+    near = sub[np.minimum(np.rint(np.arange(48) / 4).astype(int), len(sub) - 1)]
+    j = np.searchsorted(sub, near)
+    R, T = fit_transforms(P, dec.V, dec.W, dec.R[j], dec.T[j])
+    rms = decomposition_errors(P, lbs(dec.V, dec.W, R, T))["rmse_pct"]
+    rms_near = decomposition_errors(P, lbs(dec.V, dec.W, dec.R[j], dec.T[j]))["rmse_pct"]
+    out = np.setdiff1d(np.arange(48), sub)
+    rms_out = decomposition_errors(P[out], lbs(dec.V, dec.W, R[out], T[out]))["rmse_pct"]
+    # measured (rmse, % of the diagonal): 0.345 over all 48 frames, 0.352 on the 36 left out,
+    # 0.331 on the 12 fitted; the nearest fitted frame's transforms give 2.87
+    assert rms_out < 1.2 * dec.rmse_pct
+    assert rms < 0.5 * rms_near
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)

@@ -714,6 +714,40 @@ def decompose(
     )
 
 
+def fit_transforms(frames, V: np.ndarray, W: np.ndarray, R0: np.ndarray, T0: np.ndarray,
+                   sweeps: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid bone transforms of frames for fixed weights: the SSDR bone update alone.
+
+    A decomposition fitted on a subset of the frames gives the weights; the transforms of every
+    frame then follow frame by frame (the bone update of one frame does not involve the others), so
+    a long animation is fitted in chunks with bounded memory.
+
+    Parameters
+    ----------
+    frames : (k',n,3) array-like of the frames to fit (a chunk)
+    V : (n,3) rest pose; W : (n,b) weights
+    R0, T0 : (k',b,3,3), (k',b,3) starting transforms (e.g. those of the nearest fitted frame)
+    sweeps : bone update sweeps
+
+    Returns
+    -------
+    R (k',b,3,3), T (k',b,3)
+    """
+    V = np.asarray(V, dtype=np.float64)
+    c0 = V.mean(axis=0)
+    Pc = np.asarray(frames, dtype=np.float64) - c0
+    st = _State(V - c0, Pc)
+    R0 = np.asarray(R0, dtype=np.float64)
+    T0 = np.asarray(T0, dtype=np.float64)
+    # transforms of the centred coordinates: x' - c0 = R (x - c0) + (T + R c0 - c0)
+    M = _affine(R0, T0 + np.einsum("kjab,b->kja", R0, c0) - c0)
+    Y = _reconstruct(st, W, M)
+    _update_bones(st, W, M, Y, sweeps)
+    R = np.ascontiguousarray(M[..., :3])
+    T = M[..., 3] + c0 - np.einsum("kjab,b->kja", R, c0)
+    return R, np.ascontiguousarray(T)
+
+
 # ----------------------------------------------------------------------------------------------
 # skeleton JSON (versioned)
 

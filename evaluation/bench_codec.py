@@ -1,15 +1,15 @@
 """Benchmark of the codec end to end on the shared data; prints one JSON line per run and a table.
 
-For each dataset: `encode_animation` with the defaults (skeleton by decomposition, timed), the
-`skingim eval` numbers (symmetric Hausdorff per frame, percent of the bbox diagonal; skinning
-only), the rate figures, decode speed in memory (frames/s, single process) and the targets of
+For each dataset: `encode_animation` with the defaults (skeleton by decomposition, timed; output
+mesh: the input's connectivity) and with connectivity "gim" (the geometry image's own mesh, as in
+the paper), the `skingim eval` numbers (symmetric Hausdorff per frame, percent of each frame's bbox
+diagonal; skinning only), the rate figures, decode speed in memory (frames/s, single process) and the targets of
 issue 4 (mean <= 0.05 and max <= 0.30 at <= 2.0 bpvf on horse_gallop; max <= 0.30 at <= 2.5 bpvf on
 chicken_crossing and elastic_cow; max <= 0.5 on horse_collapse; DT lowers the mean >= 5x; decode
 >= 300 fps; encode >= 30 fps per frame; static conversion <= 60 s). Extra runs: the paper's setting
 (`--codec mpeg4`, no corrections) and `--target-error`.
 
-Usage: python evaluation/bench_codec.py [--data horse_gallop,elastic_cow] [--frames-step 1]
-       [--extra] [--out DIR]
+Usage: python evaluation/bench_codec.py [--data horse_gallop,elastic_cow] [--extra] [--out DIR]
 """
 
 from __future__ import annotations
@@ -85,6 +85,10 @@ def main() -> None:
     rows = []
     for name in args.data.split(","):
         rows.append(run(name, out))
+        print(json.dumps(rows[-1]), flush=True)
+        # the paper's output mesh: the geometry image's own reconstruction (its resampling error
+        # is part of the result)
+        rows.append(run(name, out, "connectivity_gim", connectivity="gim"))
         print(json.dumps(rows[-1]), flush=True)
     if args.extra:
         sk = out / "horse_skeleton.json"

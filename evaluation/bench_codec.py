@@ -3,11 +3,11 @@
 For each dataset: `encode_animation` with the defaults (skeleton by decomposition, timed; output
 mesh: the input's connectivity) and with connectivity "gim" (the geometry image's own mesh, as in
 the paper), the `skingim eval` numbers (symmetric Hausdorff per frame, percent of each frame's bbox
-diagonal; skinning only), the rate figures, decode speed in memory (frames/s, single process) and the targets of
-issue 4 (mean <= 0.05 and max <= 0.30 at <= 2.0 bpvf on horse_gallop; max <= 0.30 at <= 2.5 bpvf on
-chicken_crossing and elastic_cow; max <= 0.5 on horse_collapse; DT lowers the mean >= 5x; decode
->= 300 fps; encode >= 30 fps per frame; static conversion <= 60 s). Extra runs: the paper's setting
-(`--codec mpeg4`, no corrections) and `--target-error`.
+diagonal; skinning only), the rate figures, decode speed in memory (frames/s, single process) and
+the targets of issue 4 (mean <= 0.05 and max <= 0.30 at <= 2.0 bpvf on horse_gallop; max <= 0.30
+at <= 2.5 bpvf on chicken_crossing and elastic_cow; max <= 0.5 on horse_collapse; DT lowers the
+mean >= 5x; decode >= 300 fps; encode >= 30 fps per frame; static conversion <= 60 s). Extra runs:
+the paper's setting (`--codec mpeg4`, no corrections) and `--target-error`.
 
 Usage: python evaluation/bench_codec.py [--data horse_gallop,elastic_cow] [--extra] [--out DIR]
 """

@@ -57,6 +57,7 @@ HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s pe
 HD_SAMPLE_CAP = 200_000
 
 WIDTHS = (32, 64, 128, 256, 512)
+WIDTHS_ORIGINAL = (64, 96, 128, 192)  # connectivity "original" (the encoder's default output mesh)
 FULL = ("horse_gallop", "chicken_crossing")  # Table 1, Table 2, all baselines
 LIGHT = ("elastic_cow", "horse_collapse")  # Figure 3, Draco and the decomposition baselines
 FIG3_ONLY = ("dembones_bone", "cesiumman", "riggedfigure", "sydney_md2")  # Figure 3 only (widths)
@@ -375,9 +376,10 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
                 p2.append(("ours", {**base, "width": 128, "quality": q}))
             p2.append(("ours", {**base, "width": 128, "codec": "mpeg4", "corrections": False}))
             p2.append(("ours", {**base, "width": 256, "codec": "mpeg4", "corrections": False}))
-            p2.append(("ours", {**base, "width": 128, "connectivity": "original"}))
             for b in SMA_BONES:
                 p1.append(("sma", {**base, "bones": b}))
+        for w in WIDTHS_ORIGINAL:
+            p2.append(("ours", {**base, "width": w, "connectivity": "original"}))
         for b in DRACO_BITS:
             p1.append(("draco", {**base, "bits": b}))
         p2.append(("skinres", {**base, "bits": list(RESIDUAL_BITS)}))

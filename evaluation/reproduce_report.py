@@ -49,13 +49,13 @@ def _ours_row(ds, params, res, anim) -> dict:
     default = (params.get("codec") is None and params.get("quality") is None
                and params.get("connectivity", "gim") == "gim" and params.get("corrections", True))
     if default:
-        group = "ours: width"
+        group = "ours: gim mesh (width)"
     elif params.get("quality") is not None:
         group = "ours: svtav1 crf (W=128)"
     elif params.get("codec") == "mpeg4":
         group = "ours: mpeg4, no corrections (paper setting)"
     else:
-        group = "ours: original connectivity (W=128)"
+        group = "ours: original connectivity (width)"
     label = f"W={s['width']}" + (f" crf {s['quality']}" if params.get("quality") else "")
     return {"dataset": ds, "method": "ours", "group": group, "label": label, "width": s["width"],
             "height": s["height"], "codec": s["codec"], "quality": s.get("quality"),
@@ -85,7 +85,7 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
         raw[(kind, json.dumps(p, sort_keys=True))] = res
         if kind == "ours":
             rows.append(_ours_row(ds, p, res, anim))
-            if rows[-1]["group"] == "ours: width" and p.get("width") == 128 and ds in R.FULL:
+            if rows[-1]["group"] == "ours: gim mesh (width)" and p.get("width") == 128 and ds in R.FULL:
                 rows.append(dict(rows[-1], group="ours: svtav1 crf (W=128)",
                                  label=f"W=128 crf {rows[-1]['quality']}"))
             if "hd_skin" in res:
@@ -188,7 +188,7 @@ def fig3(out: Path, rows, datasets) -> str:
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=100)
     for ds in datasets:
         pts = sorted((r["width"], r["hd_mean_pct"]) for r in rows
-                     if r["dataset"] == ds and r["group"] == "ours: width")
+                     if r["dataset"] == ds and r["group"] == "ours: gim mesh (width)")
         if pts:
             ax.plot(*zip(*pts, strict=True), "o-", label=ds)
     ax.set_xscale("log", base=2)
@@ -383,7 +383,7 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
     # ---- Table 1
     t1_body, t1_csv = [], []
     for ds in [d for d in datasets if d in R.FULL]:
-        for r in sorted((r for r in rows if r["dataset"] == ds and r["group"] == "ours: width"),
+        for r in sorted((r for r in rows if r["dataset"] == ds and r["group"] == "ours: gim mesh (width)"),
                         key=lambda r: r["width"]):
             row = [ds, r["width"], r["height"], r["stream_kBps"], r["ratio_rest_vs_ply"],
                    r["ratio_stream_vs_ply"], r["hd_max_pct"], r["hd_mean_pct"], r["bpvf"]]
@@ -427,7 +427,7 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
     # ---- Table 2
     t2_body = []
     for ds in [d for d in datasets if d in R.FULL]:
-        ours = [r for r in rows if r["dataset"] == ds and r["group"] == "ours: width"]
+        ours = [r for r in rows if r["dataset"] == ds and r["group"] == "ours: gim mesh (width)"]
         for r in sorted((r for r in rows if r["dataset"] == ds and r["method"] == "sma"),
                         key=lambda r: r["bones"]):
             ro = interp_ratio_at(ours, "hd_distortion", r["hd_distortion"])

@@ -125,7 +125,7 @@ def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
     out = tmp_path / "twist.sgim"
     # lossless 16-bit DT (ffv1): every decoded seam vertex equals its target to the DT step
     encode_animation(anim, out, width=48, skinning="lbs", codec="ffv1", quality=16,
-                     connectivity="original")
+                     connectivity="original", dt=True)
     with Decoder(out) as dec:
         Y = np.stack(list(dec.frames()))
         Ys = np.stack(list(dec.frames(dt=False)))
@@ -141,7 +141,8 @@ def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
     assert err_s < 13 / (24 * 255) * 2.0 + 1e-4
     # a constant DT stream decodes to exactly the skinning
     out2 = tmp_path / "twist_nodt.sgim"
-    encode_animation(anim, out2, width=48, skinning="lbs", dt=False, connectivity="original")
+    encode_animation(anim, out2, width=48, skinning="lbs", dt=False, connectivity="original",
+                     max_texel_error=None)
     with Decoder(out2) as dec:
         Y2 = np.stack(list(dec.frames()))
     assert np.abs(Y2 - Ys).max() < 1e-5 * diag
@@ -150,7 +151,8 @@ def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
 def test_seams_never_crack_after_lossy_dt(twist, tmp_path):
     anim, _ = twist
     out = tmp_path / "twist_gim.sgim"
-    encode_animation(anim, out, width=48, skinning="orcs", quality=55)  # very lossy DT
+    encode_animation(anim, out, width=48, skinning="orcs", quality=55, connectivity="gim",
+                     dt=True)  # very lossy DT
     with Decoder(out) as dec:
         Vr, Fr = dec.rest_vertices, dec.faces
         topo_rest = mesh_topology(Vr, Fr)
@@ -228,7 +230,11 @@ def test_target_error_bounds_every_texel(twist, tmp_path):
     target = 0.05  # percent of the diagonal, far below what svtav1 gives on its own
     s = encode_animation(anim, out, width=48, skinning="orcs", target_error=target,
                          connectivity="original")
-    assert s["quality_search"] and s["quality"] in [int(q) for q in s["quality_search"]]
+    # five qualities and the stream without DT video; the cheapest wins
+    search = s["quality_search"]
+    assert len(search) == 6 and "no_dt" in search
+    key = str(s["quality"]) if s["dt"] else "no_dt"
+    assert search[key] == min(search.values())
     fd = np.linalg.norm(anim.P.max(axis=1) - anim.P.min(axis=1), axis=1).min()
     with Decoder(out) as dec:
         Y = np.stack(list(dec.frames()))

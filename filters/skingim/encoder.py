@@ -39,9 +39,13 @@ Per frame k:
   (chart borders, seam rows) no longer set the maximum error, so the video can run at a much
   coarser quality (svtav1 crf 55).
 
-Defaults (measured on horse_gallop, evaluation/bench_codec.py): LBS (its DT costs fewer bytes than
-ORCS's once corrected, and it needs no centers), width about one texel per input vertex,
-svtav1 crf 55, corrections above 0.3 %.
+Defaults (measured with evaluation/bench_codec.py on the shared data): connectivity "original"
+(the input's mesh: no resampling error, so corrections bound the error of every output vertex;
+on horse_gallop 2.13 bpvf at max HD 0.29 % against 1.98 bpvf at max 0.68 % for the geometry
+image's own mesh), 48 bones of the decomposition, LBS (its DT costs fewer bytes than ORCS's once
+corrected, and it needs no centers), width 3/4 of a texel row per input vertex row (`auto_width`),
+svtav1 crf 55, corrections above 0.3 %, and the DT video only where it costs less than the
+corrections it saves (``dt="auto"``).
 
 ``target_error`` sets the correction threshold and picks the video quality: five qualities across
 the codec's range are encoded with their corrections and the one with the fewest bytes wins. With
@@ -86,9 +90,9 @@ __all__ = ["encode_animation", "DEFAULTS"]
 # LBS needs no centers texture and its DT costs fewer bytes than ORCS's at equal error; 12-bit rest
 # positions and poses cost nothing measurable in error (the DT absorbs them); svtav1 crf 55 with
 # closed-loop corrections above 0.3 % of the diagonal is the cheapest setting with mean HD < 0.05.
-DEFAULTS = {"width": None, "bones": 24, "skinning": "auto", "codec": "svtav1", "quality": None,
-            "connectivity": "gim", "centers": "texture", "position_bits": 12, "pose_bits": 12,
-            "max_texel_error": 0.3}
+DEFAULTS = {"width": None, "bones": 48, "skinning": "auto", "codec": "svtav1", "quality": None,
+            "connectivity": "original", "centers": "texture", "position_bits": 12, "pose_bits": 12,
+            "max_texel_error": 0.3, "dt": "auto"}
 DEFAULT_QUALITY = {"svtav1": 55}
 # frames x vertices the decomposition works on at once (its memory is about 100 bytes per
 # vertex-frame): longer animations get their weights from evenly spaced frames
@@ -279,17 +283,19 @@ def _rest_gim(V, F, width, lo, size, sample, position_bits, pin_vertices=None):
     return gi, lin, tri, bary, gi.positions().reshape(-1, 3)[lin]
 
 
-def auto_width(n_vertices: int) -> int:
-    """Default image width: about as many texels as input vertices (128 for horse_gallop's 8431),
-    rounded up to a multiple of 16, within 64..512."""
-    w = 128.0 * np.sqrt(max(int(n_vertices), 1) / 8431.0)
+def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
+    """Default image width, rounded up to a multiple of 16, within 64..512: 128 for horse_gallop's
+    8431 vertices with connectivity "gim" (the texels are the output mesh), 3/4 of that with
+    "original" (the texels only carry the signals; pinned vertices keep the detail): 96 for
+    horse_gallop, 64 for elastic_cow and chicken_crossing."""
+    w = 128.0 * np.sqrt(max(int(n_vertices), 1) / 8431.0) * (0.75 if connectivity == "original" else 1.0)
     return int(min(512, max(64, 16 * np.ceil(w / 16.0))))
 
 
-def encode_animation(anim: Animation, out_path, *, width: int | None = None, bones: int = 24, skeleton=None,
+def encode_animation(anim: Animation, out_path, *, width: int | None = None, bones: int = 48, skeleton=None,
                      skinning: str = "auto", codec: str | None = None, quality: int | None = None,
-                     target_error: float | None = None, connectivity: str = "gim",
-                     centers: str = "texture", scale_quantile: float = 1.0, dt: bool = True,
+                     target_error: float | None = None, connectivity: str = "original",
+                     centers: str = "texture", scale_quantile: float = 1.0, dt: bool | str = "auto",
                      position_bits: int = 12, map_bits: int | None = None,
                      max_texel_error: float | None = 0.3, pose_bits: int = 12,
                      weight_threshold: float = 0.0, dt_scale: float | None = None,
@@ -301,8 +307,11 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     ----------
     anim : Animation, P (k,n,3), F (m,3)
     out_path : output file (written atomically)
-    width : geometry image width W; None: `auto_width` (128 for horse_gallop, 80 for elastic_cow)
-    bones : bones of the decomposition when neither `skeleton` nor anim.skeleton is given
+    width : geometry image width W; None: `auto_width` (96 for horse_gallop with connectivity
+        "original", 128 with "gim")
+    bones : bones of the decomposition when neither `skeleton` nor anim.skeleton is given (48:
+        measured on horse_gallop at W=112 with the DT video, 24 / 32 / 48 bones give 2.61 / 2.28 /
+        2.16 bpvf at the same error bound)
     skeleton : Skeleton or a skeleton JSON path (overrides anim.skeleton)
     skinning : "auto" (default), "orcs", "lbs" or "dqs". auto: ORCS when the skeleton comes with the
         input or a skeleton file (rigs are authored for it), LBS when it comes from the decomposition,
@@ -312,7 +321,8 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     quality : codec quality (crf / qscale); default 55 for svtav1, the codec's default otherwise
     target_error : max texel error in percent of the bbox diagonal (excludes `quality`): sets the
         correction threshold and picks, among 5 qualities, the one with the fewest stream bytes
-    connectivity : "gim" (reconstructed mesh) or "original" (input vertices and faces)
+    connectivity : "original" (default: the input's vertices and faces) or "gim" (the geometry
+        image's own mesh, as in the paper; its resampling error then adds to the corrected error)
     centers : "texture" (CoR texture) or "recompute" (decoder recomputes the ORCS centers)
     scale_quantile : quantile of |DT| used as the DT scale (1.0 = max, no clipping)
     position_bits : bits of the rest positions in the container, 8..16 (default 12)
@@ -332,7 +342,10 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         None: `DECOMPOSE_VERTEX_FRAMES` // vertices, at least 100 (142 frames for horse_gallop;
         measured on elastic_cow, 100 of its 204 frames raise the skinning-only mean HD from 0.101
         to 0.138 %)
-    dt : False writes a constant DT (skinning only; for tests and comparisons)
+    dt : True codes the DT video, False a constant one (skinning, plus the corrections when they are
+        enabled), "auto" (default, with corrections) both and keeps the smaller stream: both meet
+        the same error bound, and with enough bones the corrections alone can cost less than a DT
+        video (measured on horse_gallop, 48 bones: 14.8 against 24.1 kB of stream)
     decompose_params : skingim.decompose.DecomposeParams overriding `bones`
     progress : callback progress(done, total, message)
 
@@ -410,7 +423,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     # --- geometry image
     report(1, 4, "geometry image")
     if width is None:
-        width = auto_width(n)
+        width = auto_width(n, connectivity)
     # One chart scale for all charts: error-driven chart scales (`adapt`) lower the rest pose's max
     # error but, measured on horse_gallop at W=128, raise the animation's (max HD 0.57 -> 0.79 from
     # rest-pose errors, 0.62 with 8 frames in the estimate; mean 0.045 -> 0.048). Pinning the
@@ -524,9 +537,11 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     scales = np.zeros((k, 3), dtype="<f4")
     eps = 1e-6 * diag + 1e-30
 
+    use_dt = dt is True or (dt == "auto")
+
     def dt_frames():
         for f in range(k):
-            if dt:
+            if use_dt:
                 D = residual(f)
                 a = np.abs(D)
                 if dt_scale is not None:
@@ -563,9 +578,9 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
                     break
                 dec = (img.reshape(-1, 3)[lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
                 if Mv is not None:
-                    err = P[f].astype(np.float64) - Mv @ (skinned(f) + (dec if dt else 0.0))
+                    err = P[f].astype(np.float64) - Mv @ (skinned(f) + dec)
                 else:
-                    err = (residual(f) if dt else 0.0) - dec
+                    err = residual(f) - dec
                 ids = np.flatnonzero(np.linalg.norm(err, axis=1) > tau)
                 out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
         return encode_fixes(out, k)
@@ -584,18 +599,26 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     chosen_quality = quality if quality is not None else DEFAULT_QUALITY.get(codec)
     search = None
     try:
+        qualities = [chosen_quality]
         if target_error is not None and CODECS[codec].quality_range is not None:
             lo_q, hi_q = CODECS[codec].quality_range
-            cands = sorted({int(round(lo_q + (hi_q - lo_q) * t)) for t in (0.3, 0.5, 0.7, 0.85, 1.0)})
+            qualities = sorted({int(round(lo_q + (hi_q - lo_q) * t)) for t in (0.3, 0.5, 0.7, 0.85, 1.0)})
+        cands = [(True, q) for q in qualities] if dt is not False else []
+        if dt is False or (dt == "auto" and tau is not None):
+            cands.append((False, chosen_quality))  # equal error only when corrections are on
+        if len(cands) > 1:
             search = {}
             best = None
-            for q in cands:
+            for d, q in cands:
+                use_dt = d
                 nb, fx = stream(q, tmp_video)
                 tot = nb + (len(fx) if fx is not None else 0)
-                search[str(q)] = tot
+                search[str(q) if d else "no_dt"] = tot
                 if best is None or tot < best[0]:
-                    best = (tot, q)
-            chosen_quality = best[1]
+                    best = (tot, d, q)
+            _, use_dt, chosen_quality = best
+        else:
+            use_dt, chosen_quality = cands[0]
         video_bytes, fix_bytes = stream(chosen_quality, tmp_video)
         seconds_frames = time.perf_counter() - t1
         manifest_video_fix = None if fix_bytes is None else {
@@ -617,7 +640,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         "skinning": skinning, "connectivity": connectivity, "texels": nv,
         "seconds_static": seconds_static, "seconds_decompose": seconds_decompose,
         "frames_per_second_encode": k / max(seconds_frames, 1e-9),
-        "max_texel_error_pct": max_texel_error,
+        "max_texel_error_pct": max_texel_error, "dt": bool(use_dt),
         "output": str(out_path),
     })
     if search is not None:
@@ -632,8 +655,8 @@ def _manifest(v: dict) -> dict:
     skinning, centers = v["skinning"], v["centers"]
     cor_png, codec, chosen_quality = v["cor_png"], v["codec"], v["chosen_quality"]
     k, fps = v["k"], v["fps"]
-    pose_header, dt, connectivity, anim, n, F = (v[x] for x in ("pose_header", "dt", "connectivity", "anim",
-                                                                "n", "F"))
+    pose_header, dt, connectivity, anim, n, F = (v[x] for x in ("pose_header", "use_dt", "connectivity",
+                                                                "anim", "n", "F"))
     diag, skel_source, width, scale_quantile = (v[x] for x in ("diag", "skel_source", "width",
                                                                "scale_quantile"))
     search, vertex_map, fix = v["search"], v["vertex_map"], v["manifest_video_fix"]

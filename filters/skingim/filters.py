@@ -244,6 +244,14 @@ def _frames_of(layers: Sequence[Layer], what: str) -> tuple[np.ndarray, np.ndarr
     return np.stack([layer.V for layer in layers]), ref.F
 
 
+def _codec_width(ctx: Context) -> int:
+    """The encoder's automatic width (connectivity original) for the current layer."""
+    from skingim.encoder import auto_width
+
+    cur = ctx.current
+    return auto_width(cur.n_vertices if cur is not None and cur.n_vertices > 0 else 8431, "original")
+
+
 def _pow2_width(ctx: Context) -> int:
     """A geometry-image width with about two texels per vertex in the chart area (32 to 1024)."""
     cur = ctx.current
@@ -460,9 +468,10 @@ FILTERS: tuple[FilterSpec, ...] = (
                   lambda ctx: f"{ctx.current.name if ctx.current else 'animation'}.sgim",
                   "Output file", "The .sgim file to write.", ext="*.sgim"),
             Param("fps", "float", 30.0, "Frames per second", "Playback rate stored in the file.", 1e-3, 1000),
-            Param("width", "int", _pow2_width, "Geometry image width",
-                  "Width of the geometry images in texels.", 32, 1024),
-            Param("bones", "int", 16, "Bones",
+            Param("width", "int", _codec_width, "Geometry image width",
+                  "Width of the geometry images in texels (default: the encoder's automatic width for "
+                  "the current layer's vertex count).", 32, 1024),
+            Param("bones", "int", 48, "Bones",
                   "Number of bones of the skinning decomposition (ignored with a skeleton file).", 1, 512),
             Param("skeleton_file", "file_open", "", "Skeleton file",
                   "Optional skeleton (skingim JSON or libigl TGF); empty: bones are found by decomposition.",
@@ -478,10 +487,13 @@ FILTERS: tuple[FilterSpec, ...] = (
                   "The codec's quality number (crf/qscale, lower is better); 0: codec default or set by "
                   "target error.", 0, 63, advanced=True),
             Param("target_error", "percentage", 0.0, "Target error",
-                  "Largest mean Hausdorff error to aim for, % of the bbox diagonal; 0: use quality.",
+                  "Largest error of any output vertex (connectivity original) or texel (gim), % of each "
+                  "frame's bbox diagonal; the encoder then picks the cheapest quality. 0: use quality "
+                  "(errors above 0.3 % are corrected).",
                   0.0, 10.0),
-            Param("connectivity", "enum", 0, "Connectivity",
-                  "gim: decode to the geometry-image mesh; original: keep the input connectivity.",
+            Param("connectivity", "enum", CONNECTIVITY_CHOICES.index("original"), "Connectivity",
+                  "original: keep the input's vertices and faces (default); gim: decode to the "
+                  "geometry-image mesh, as in the paper.",
                   choices=CONNECTIVITY_CHOICES),
         ),
         apply=_apply_encode,
@@ -731,6 +743,7 @@ def _meshlab_apply(name: str, request_json: str) -> tuple[str, bytes]:
 def _doc_default(p: Param) -> str:
     if callable(p.default):
         doc = {"_pow2_width": "power of two near sqrt(2 n), n = vertices of the current mesh",
+               "_codec_width": "the encoder's auto_width for the current mesh (96 for 8431 vertices)",
                "_default_test_layer": "the layer in the middle of the document"}.get(
                    getattr(p.default, "__name__", ""), "depends on the document")
         return f"*{doc}*"

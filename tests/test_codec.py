@@ -203,6 +203,7 @@ def test_cli_encode_decode_eval_json(cow, tmp_path, capsys):
     for key in ENCODE_KEYS:
         assert key in enc, key
     assert enc["frames"] == 4 and enc["vertices"] == cow.n_vertices and enc["bones"] == 6
+    assert isinstance(enc["dt"], bool) and enc["connectivity"] == "original"
     total = out.stat().st_size
     assert enc["bytes_rest"] + enc["bytes_stream"] == total
     np.testing.assert_allclose(enc["bpvf_total"], 8 * total / (4 * cow.n_vertices))

@@ -35,7 +35,8 @@ Per frame k:
 * closed-loop corrections: the encoder decodes its own video and, for texels (output vertices with
   connectivity "original") whose error still exceeds ``max_texel_error`` (0.3 % of the smallest
   frame's bbox diagonal by default, so that every frame stays within 0.3 % of its own diagonal),
-  sends a correction quantized with half that step (member ``dt_fix``): the codec's worst texels
+  sends a correction quantized with a step of 1.1 times that threshold, which leaves at most 0.95
+  of it (member ``dt_fix``): the codec's worst texels
   (chart borders, seam rows) no longer set the maximum error, so the video can run at a much
   coarser quality (svtav1 crf 55).
 
@@ -94,6 +95,7 @@ DEFAULTS = {"width": None, "bones": 48, "skinning": "auto", "codec": "svtav1", "
             "connectivity": "original", "centers": "texture", "position_bits": 12, "pose_bits": 12,
             "max_texel_error": 0.3, "dt": "auto"}
 DEFAULT_QUALITY = {"svtav1": 55}
+FIX_STEP = 1.1  # correction step / threshold: sqrt(3) / 2 * 1.1 = 0.95 of the threshold remains at most
 # frames x vertices the decomposition works on at once (its memory is about 100 bytes per
 # vertex-frame): longer animations get their weights from evenly spaced frames
 DECOMPOSE_VERTEX_FRAMES = 1_200_000
@@ -563,12 +565,15 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
             yield img
 
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
-    step = None if tau is None else tau / 2.0
+    # a correction rounds each axis to `step`, leaving at most step * sqrt(3) / 2 = 0.95 tau: the
+    # coarsest grid that keeps the bound (measured on elastic_cow at the defaults: 4.48 bpvf against
+    # 5.43 with tau / 2)
+    step = None if tau is None else tau * FIX_STEP
 
     def fixes(video_path: str, q) -> bytes:
         """Closed-loop patches: decode the video as the decoder will and correct the texels (the
         output vertices with connectivity "original") whose error exceeds tau, quantized with step
-        tau/2, so that their error stays within tau/2 * sqrt(3)/2."""
+        `step`, so that their error stays within step * sqrt(3) / 2 < tau."""
         from skingim.video import decode_video
 
         out = []

@@ -231,7 +231,11 @@ class Decoder:
             if self.fix_domain not in ("texel", "vertex"):
                 raise FormatError(f"unknown correction domain {self.fix_domain!r}")
             bound = self.n_vertices if self.fix_domain == "vertex" else nv
-            self.fixes = decode_fixes(self.reader.read(fx["member"]), k, bound, float(fx["step"]))
+            pred = fx.get("prediction", "none")
+            if pred not in ("none", "previous-frame"):
+                raise FormatError(f"unknown correction prediction {pred!r}")
+            self.fixes = decode_fixes(self.reader.read(fx["member"]), k, bound, float(fx["step"]),
+                                      temporal=pred == "previous-frame")
 
     # ---------------------------------------------------------------------------------------------
     def skinned(self, k: int) -> np.ndarray:
@@ -495,8 +499,11 @@ def read_rest_package(reader, m: dict):
     return gi, ism, wsm, cor
 
 
-def decode_fixes(data: bytes, k: int, nv: int, step: float) -> list:
-    """Inverse of `skingim.encoder.encode_fixes`: per frame (ids (p,), corrections (p,3) float64)."""
+def decode_fixes(data: bytes, k: int, nv: int, step: float, temporal: bool = False) -> list:
+    """Inverse of `skingim.encoder.encode_fixes`: per frame (ids (p,), corrections (p,3) float64).
+
+    temporal: the coded values are residuals against the same id's value in the previous frame
+    (when that id was corrected there too)."""
     import lzma
 
     try:
@@ -511,12 +518,22 @@ def decode_fixes(data: bytes, k: int, nv: int, step: float) -> list:
     if counts.size != k or counts.min(initial=0) < 0 or body.size != k + 4 * total:
         raise FormatError("DT corrections are inconsistent with the frame count")
     ids = body[k: k + total]
-    vals = body[k + total:].reshape(3, total).T * step
+    vals = body[k + total:].reshape(3, total).T
+    prev = np.zeros((nv, 3), dtype=np.int64)
+    has = np.zeros(nv, dtype=bool)
+    last = np.zeros(0, dtype=np.int64)
     out, pos = [], 0
     for c in counts:
         i = np.cumsum(ids[pos: pos + c])
         if c and (i.min() < 0 or i.max() >= nv):
             raise FormatError("DT corrections refer to texels outside the image")
-        out.append((i, vals[pos: pos + c]))
+        v = vals[pos: pos + c]
+        if temporal:
+            v = v + np.where(has[i][:, None], prev[i], 0)
+            has[last] = False
+            has[i] = True
+            prev[i] = v
+            last = i
+        out.append((i, v * step))
         pos += c
     return out

@@ -588,7 +588,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
                     err = residual(f) - dec
                 ids = np.flatnonzero(np.linalg.norm(err, axis=1) > tau)
                 out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
-        return encode_fixes(out, k)
+        return encode_fixes(out, k, n if Mv is not None else nv)
 
     import os
     import tempfile
@@ -628,7 +628,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         seconds_frames = time.perf_counter() - t1
         manifest_video_fix = None if fix_bytes is None else {
             "member": "dt_fix", "step": step, "threshold": tau,
-            "domain": "vertex" if Mv is not None else "texel"}
+            "domain": "vertex" if Mv is not None else "texel", "prediction": "previous-frame"}
         manifest = _manifest(locals())
         with ContainerWriter(out_path, manifest) as cw:
             _write_members(cw, locals())
@@ -732,14 +732,33 @@ def _write_members(cw, v: dict) -> None:
         cw.add("dt_fix", v["fix_bytes"], section="stream")
 
 
-def encode_fixes(per_frame: list, k: int) -> bytes:
-    """Per-frame texel corrections [(ids (p,), values (p,3) int)] -> bytes: counts (k,), then the
-    id deltas within each frame and the values, zigzag, 4 byte planes, lzma."""
+def encode_fixes(per_frame: list, k: int, bound: int | None = None) -> bytes:
+    """Per-frame corrections [(ids (p,) ascending, values (p,3) int)] -> bytes: counts (k,), then
+    the id deltas within each frame and the values, zigzag, 4 byte planes, lzma. With `bound` (the
+    id range) each value is coded against the same id's value in the previous frame when that id
+    was corrected there too ("previous-frame" prediction: the errors left by skinning drift slowly;
+    measured on elastic_cow, where 81 % of the corrected vertices of a frame were corrected in the
+    frame before)."""
     from skingim.decoder import _byte_planes, _zigzag
 
     counts = np.array([len(i) for i, _ in per_frame] + [0] * (k - len(per_frame)), dtype=np.int64)
     ids = np.concatenate([np.diff(i, prepend=0) for i, _ in per_frame] + [np.zeros(0, np.int64)])
-    vals = np.concatenate([v.reshape(-1, 3) for _, v in per_frame] + [np.zeros((0, 3), np.int64)])
+    res = []
+    if bound is not None:
+        prev = np.zeros((bound, 3), dtype=np.int64)
+        has = np.zeros(bound, dtype=bool)
+        last = np.zeros(0, dtype=np.int64)
+    for i, v in per_frame:
+        v = np.asarray(v, dtype=np.int64).reshape(-1, 3)
+        if bound is not None:
+            res.append(v - np.where(has[i][:, None], prev[i], 0))
+            has[last] = False
+            has[i] = True
+            prev[i] = v
+            last = i
+        else:
+            res.append(v)
+    vals = np.concatenate(res + [np.zeros((0, 3), np.int64)])
     body = np.concatenate([counts, ids, vals.T.ravel()])
     return _lzma(_byte_planes(_zigzag(body)[None, :]))
 

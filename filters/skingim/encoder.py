@@ -36,15 +36,15 @@ Per frame k:
   connectivity "original") whose error still exceeds ``max_texel_error`` (0.3 % of the smallest
   frame's bbox diagonal by default, so that every frame stays within 0.3 % of its own diagonal),
   sends a correction quantized with a step of 1.1 times that threshold, which leaves at most 0.95
-  of it (member ``dt_fix``): the codec's worst texels
-  (chart borders, seam rows) no longer set the maximum error, so the video can run at a much
-  coarser quality (svtav1 crf 55).
+  of it, coded against the previous frame's correction of the same texel or vertex (member
+  ``dt_fix``): the codec's worst texels (chart borders, seam rows) no longer set the maximum error,
+  so the video can run at a much coarser quality (svtav1 crf 55).
 
 Defaults (measured with evaluation/bench_codec.py on the shared data): connectivity "original"
 (the input's mesh: no resampling error, so corrections bound the error of every output vertex;
-on horse_gallop 2.13 bpvf at max HD 0.29 % against 1.98 bpvf at max 0.68 % for the geometry
+on horse_gallop 1.94 bpvf at max HD 0.29 % against 1.48 bpvf at max 0.69 % for the geometry
 image's own mesh), 48 bones of the decomposition, LBS (its DT costs fewer bytes than ORCS's once
-corrected, and it needs no centers), width 3/4 of a texel row per input vertex row (`auto_width`),
+corrected, and it needs no centers), width 3/4 of the connectivity "gim" one (`auto_width`),
 svtav1 crf 55, corrections above 0.3 %, and the DT video only where it costs less than the
 corrections it saves (``dt="auto"``).
 
@@ -89,8 +89,9 @@ __all__ = ["encode_animation", "DEFAULTS"]
 
 # Defaults chosen by measurement on horse_gallop (evaluation/bench_codec.py, docs in the README):
 # LBS needs no centers texture and its DT costs fewer bytes than ORCS's at equal error; 12-bit rest
-# positions and poses cost nothing measurable in error (the DT absorbs them); svtav1 crf 55 with
-# closed-loop corrections above 0.3 % of the diagonal is the cheapest setting with mean HD < 0.05.
+# positions and poses cost nothing measurable in error (the corrections absorb them); connectivity
+# original, 48 bones, corrections above 0.3 % of each frame's diagonal and the DT video only where
+# it pays: horse_gallop at mean HD 0.029 %, max 0.29 % for 1.94 bpvf (see the module notes).
 DEFAULTS = {"width": None, "bones": 48, "skinning": "auto", "codec": "svtav1", "quality": None,
             "connectivity": "original", "centers": "texture", "position_bits": 12, "pose_bits": 12,
             "max_texel_error": 0.3, "dt": "auto"}
@@ -128,8 +129,6 @@ def texel_correspondence(gi):
     if np.any(tri < 0):
         raise SkingimError("geometry image has valid texels without correspondence")
     return lin, tri, gi.bary.reshape(-1, 3)[lin]
-
-
 
 
 def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np.ndarray,
@@ -321,16 +320,18 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         weights costs 2.54 bpvf against 1.88 for LBS at the same error)
     codec : DT video codec (`skingim.video.CODECS`), default svtav1
     quality : codec quality (crf / qscale); default 55 for svtav1, the codec's default otherwise
-    target_error : max texel error in percent of the bbox diagonal (excludes `quality`): sets the
-        correction threshold and picks, among 5 qualities, the one with the fewest stream bytes
+    target_error : largest error of any output vertex (of any texel with connectivity "gim"), in
+        percent of each frame's bbox diagonal (excludes `quality`): sets the correction threshold
+        and picks, among 5 qualities and the stream without DT video, the one with the fewest bytes
     connectivity : "original" (default: the input's vertices and faces) or "gim" (the geometry
         image's own mesh, as in the paper; its resampling error then adds to the corrected error)
     centers : "texture" (CoR texture) or "recompute" (decoder recomputes the ORCS centers)
     scale_quantile : quantile of |DT| used as the DT scale (1.0 = max, no clipping)
     position_bits : bits of the rest positions in the container, 8..16 (default 12)
     map_bits : bits of the skinning maps, 8 or 16 (default 8 when the bones fit)
-    max_texel_error : closed-loop corrections: texels whose decoded error exceeds this (percent of
-        the diagonal) get a correction in the `dt_fix` member; None disables (default 0.3)
+    max_texel_error : closed-loop corrections: output vertices (texels with connectivity "gim")
+        whose decoded error exceeds this (percent of the smallest frame's bbox diagonal) get a
+        correction in the `dt_fix` member; None disables (default 0.3)
     pose_bits : bits per quaternion component / translation (default 12)
     weight_threshold : texel influences below it are dropped (default 0: keep 4)
     dt_scale : fixed DT scale s_DT in percent of the diagonal for every frame and axis (values beyond
@@ -449,13 +450,11 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
         fs = np.unique(np.linspace(0, k - 1, min(k, 16)).round().astype(np.int64))
         faces_data, face_encoding, order = encode_faces(F, n)
 
-        def vertex_map_of(gi, lin, tri, bary, X):
+        def vertex_map_of(gi, tri, bary, X):
             targets = np.stack([np.einsum("nc,nca->na", bary, P[f][F[tri]]) for f in fs])
-            ids, vb, err = original_vertex_map(gi, V, F, X, gi.faces(), targets,
-                                               P[fs].astype(np.float64))
-            return ids, vb, err
+            return original_vertex_map(gi, V, F, X, gi.faces(), targets, P[fs].astype(np.float64))
 
-        ids, vb, fit = vertex_map_of(gi, lin, tri, bary, X)
+        ids, vb, fit = vertex_map_of(gi, tri, bary, X)
         pinned = 0
         if tau is not None and pin_above is not None:
             # Vertices the texels cannot follow (their best combination of three misses them by
@@ -464,7 +463,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
             bad = np.flatnonzero(fit > float(pin_above) * tau)
             if len(bad):
                 gi, lin, tri, bary, X = _rest_gim(V, F, width, lo, size, sample, position_bits, bad)
-                ids, vb, fit = vertex_map_of(gi, lin, tri, bary, X)
+                ids, vb, fit = vertex_map_of(gi, tri, bary, X)
                 pinned = len(bad)
         vertex_map = encode_vertex_map(ids, vb, order, lin)
         # the (n, nv) matrix exactly as the decoder rebuilds it: the corrections are computed
@@ -512,7 +511,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     pose_bytes, pose_header = encode_poses(skel.R, skel.T, bits=pose_bits, centers=bone_c)
     Rd, Td, qd = decode_poses(pose_bytes, pose_header)
 
-    # --- connectivity original
+    # --- rest members
     Qt = np.rint(gi.Q.reshape(-1, 3)[lin].astype(np.float64) / QMAX * L).astype(np.int64)
     # the strip table only serves the reconstructed mesh (and centers recomputed over it)
     keep_seam = connectivity == "gim" or (skinning == "orcs" and centers == "recompute")

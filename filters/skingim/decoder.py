@@ -234,8 +234,8 @@ class Decoder:
             pred = fx.get("prediction", "none")
             if pred not in ("none", "previous-frame"):
                 raise FormatError(f"unknown correction prediction {pred!r}")
-            self.fixes = decode_fixes(self.reader.read(fx["member"]), k, bound, float(fx["step"]),
-                                      temporal=pred == "previous-frame")
+            self.fixes = FixStream(self.reader.read(fx["member"]), k, bound, float(fx["step"]),
+                                   temporal=pred == "previous-frame")
 
     # ---------------------------------------------------------------------------------------------
     def skinned(self, k: int) -> np.ndarray:
@@ -264,21 +264,21 @@ class Decoder:
         H, W = self.video["shape"]
         stream = self.reader.open_stream(self.video["member"])
         gen = decode_video(stream, self.video["codec"], (int(H), int(W)))
+        fixes = self.fixes.frames() if self.fixes is not None else None
         try:
             f = 0
             for img in gen:
                 if f >= stop:
                     break
+                fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
                 if f >= start:
                     D = img.reshape(-1, 3)[self.lin]
                     Y = self.skinned(f) + (D - 0.5) * (2.0 * self.scales[f])
-                    if self.fixes is not None and self.fix_domain == "texel":
-                        ids, vals = self.fixes[f]
-                        Y[ids] += vals
+                    if fix is not None and self.fix_domain == "texel":
+                        Y[fix[0]] += fix[1]
                     Y = self._out(Y)
-                    if self.fixes is not None and self.fix_domain == "vertex":
-                        ids, vals = self.fixes[f]
-                        Y[ids] += vals
+                    if fix is not None and self.fix_domain == "vertex":
+                        Y[fix[0]] += fix[1]
                     yield Y
                 f += 1
             if f < stop:
@@ -499,41 +499,69 @@ def read_rest_package(reader, m: dict):
     return gi, ism, wsm, cor
 
 
+class FixStream:
+    """The corrections of `skingim.encoder.encode_fixes`, decoded frame by frame.
+
+    Only the decompressed member is kept (16 bytes per correction, against several full-size
+    integer and float copies when every frame is decoded at once: that made the decoder's memory
+    grow with the frame count). `frames()` yields (ids (p,), corrections (p,3) float64) in frame
+    order; with "previous-frame" prediction every frame must be read in order, which `frames`
+    does.
+    """
+
+    def __init__(self, data: bytes, k: int, nv: int, step: float, temporal: bool = False):
+        import lzma
+
+        try:
+            raw = lzma.decompress(data)
+        except lzma.LZMAError as exc:
+            raise FormatError(f"DT corrections are corrupt: {exc}") from None
+        if len(raw) % 4:
+            raise FormatError("DT corrections have a bad size")
+        self.raw = np.frombuffer(raw, dtype=np.uint8)
+        self.N = len(raw) // 4
+        counts = self._values(0, k) if self.N >= k else np.zeros(0, np.int64)
+        total = int(counts.sum()) if counts.size == k else -1
+        if counts.size != k or counts.min(initial=0) < 0 or self.N != k + 4 * total:
+            raise FormatError("DT corrections are inconsistent with the frame count")
+        self.counts, self.total, self.k, self.nv = counts, total, k, nv
+        self.step, self.temporal = float(step), bool(temporal)
+
+    def _values(self, a: int, b: int) -> np.ndarray:
+        """Elements a..b-1 of the zigzag body (4 byte planes of N elements, most significant first)."""
+        N = self.N
+        planes = [self.raw[s * N + a: s * N + b].astype(np.uint64) for s in range(4)]
+        z = ((planes[0] << np.uint64(24)) | (planes[1] << np.uint64(16))
+             | (planes[2] << np.uint64(8)) | planes[3])
+        return _unzigzag(z)
+
+    def frames(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        k, T, nv = self.k, self.total, self.nv
+        prev = np.zeros((nv, 3), dtype=np.int64) if self.temporal else None
+        has = np.zeros(nv, dtype=bool) if self.temporal else None
+        last = np.zeros(0, dtype=np.int64)
+        pos = 0
+        for c in self.counts:
+            c = int(c)
+            i = np.cumsum(self._values(k + pos, k + pos + c))
+            if c and (i.min() < 0 or i.max() >= nv):
+                raise FormatError("DT corrections refer to texels outside the image")
+            base = k + T + pos
+            v = np.stack([self._values(base + a * T, base + a * T + c) for a in range(3)], axis=1)
+            if self.temporal:
+                v = v + np.where(has[i][:, None], prev[i], 0)
+                has[last] = False
+                has[i] = True
+                prev[i] = v
+                last = i
+            pos += c
+            yield i, v * self.step
+
+
 def decode_fixes(data: bytes, k: int, nv: int, step: float, temporal: bool = False) -> list:
     """Inverse of `skingim.encoder.encode_fixes`: per frame (ids (p,), corrections (p,3) float64).
 
     temporal: the coded values are residuals against the same id's value in the previous frame
-    (when that id was corrected there too)."""
-    import lzma
-
-    try:
-        raw = lzma.decompress(data)
-    except lzma.LZMAError as exc:
-        raise FormatError(f"DT corrections are corrupt: {exc}") from None
-    if len(raw) % 4:
-        raise FormatError("DT corrections have a bad size")
-    body = _unzigzag(_from_byte_planes(raw, 1, len(raw) // 4)[0])
-    counts = body[:k]
-    total = int(counts.sum()) if counts.size == k else -1
-    if counts.size != k or counts.min(initial=0) < 0 or body.size != k + 4 * total:
-        raise FormatError("DT corrections are inconsistent with the frame count")
-    ids = body[k: k + total]
-    vals = body[k + total:].reshape(3, total).T
-    prev = np.zeros((nv, 3), dtype=np.int64)
-    has = np.zeros(nv, dtype=bool)
-    last = np.zeros(0, dtype=np.int64)
-    out, pos = [], 0
-    for c in counts:
-        i = np.cumsum(ids[pos: pos + c])
-        if c and (i.min() < 0 or i.max() >= nv):
-            raise FormatError("DT corrections refer to texels outside the image")
-        v = vals[pos: pos + c]
-        if temporal:
-            v = v + np.where(has[i][:, None], prev[i], 0)
-            has[last] = False
-            has[i] = True
-            prev[i] = v
-            last = i
-        out.append((i, v * step))
-        pos += c
-    return out
+    (when that id was corrected there too). All frames at once; the decoder streams them through
+    `FixStream`."""
+    return list(FixStream(data, k, nv, step, temporal).frames())

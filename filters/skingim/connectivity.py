@@ -1,30 +1,31 @@
 """Connectivity "original": the input's faces, its vertex order and how its vertices sample the
 textures, coded compactly.
 
-Sampling. An output vertex is either a seam vertex, which reads its own seam texel (one texel per
-chart-boundary vertex, so it has one value whatever the lossy video does), or an inner chart
-vertex, which reads the chart texels bilinearly at its atlas coordinates (u, v) in texel units
-(texel centres at integers): the four texels of the cell holding (u, v), invalid ones weighted
-zero and the rest renormalized (`sample_matrix`). The encoder snaps the few vertices whose bilinear
-sample lands far from them (cells cut by a chart boundary) to their nearest texel, and computes
-its corrections through the decoded matrix (closed loop).
+Sampling. Every output vertex is a fixed combination of three reconstruction vertices (texels),
+chosen by the encoder (`skingim.encoder.original_vertex_map`): a seam vertex is its own seam texel
+(one texel per chart-boundary or pinned vertex, so it has one value whatever the lossy video
+does); any other vertex takes the reconstructed triangle and coefficients that follow it best over
+sampled frames. The encoder computes its corrections through the decoded matrix (closed loop), so
+the coarse coefficients cost no accuracy. (Sampling inner vertices bilinearly at their atlas
+coordinates was measured and dropped: on horse_gallop at W=96 its resampling error raised the
+corrections from 6.9 to 83.7 kB, for 11 kB saved on the faces and the map.)
 
-Faces ("draco-uv"): Draco's Edgebreaker codes the connectivity in about 1.3 bits per face and the
-atlas coordinates with its parallelogram prediction, but it renumbers the vertices. To get the
-input's numbering back, each vertex's position attribute is its own index (x = i, y = z = 0,
-quantized to ceil(log2 n) bits, origin 0, range 2^q - 1, so that the quantization is exact); the
-decoder reads the index of every Draco vertex and renumbers the faces. Face order and the first
-corner of each face may change; the triangles and their winding do not. A mesh Draco does not keep
-as it is (non-manifold vertices it splits, degenerate faces it drops) falls back to "canon-lzma":
-faces rotated to start at their smallest index, sorted, coded as planes of deltas and offsets,
-lzma; its atlas coordinates then go into the vertex map member as 16-bit values (1/16 texel).
+Faces ("draco-index"): Draco's Edgebreaker codes the connectivity in about 1.3 bits per face, but
+it renumbers the vertices. To get the input's numbering back, each vertex's position attribute is
+its own index (x = i, y = z = 0, quantized to ceil(log2 n) bits, origin 0, range 2^q - 1, so that
+the quantization is exact); the decoder reads the index of every Draco vertex and renumbers the
+faces. The triangles and their winding are kept; the decoder returns them in canonical order
+(each rotated to start at its smallest index, sorted). A mesh Draco does not keep as it is
+(non-manifold vertices it splits, degenerate faces it drops) falls back to "canon-lzma": canonical
+faces coded as planes of deltas and offsets, lzma. Measured on horse_gallop (8431 vertices, 16843
+faces): draco-index 12,712 bytes against 25,544 canon-lzma and 46,086 for int32 deltas with zlib.
 
-Measured on horse_gallop (8431 vertices, 16843 faces), faces alone: draco 12,712 bytes against
-25,544 canon-lzma and 46,086 for int32 deltas with zlib.
-
-Vertex map member: the seam assignment, for every seam texel the traversal rank + 1 of its vertex
-(0: a texel that is no input vertex), as zigzag deltas in 4 byte planes; then, for "canon-lzma"
-only, the atlas coordinates; lzma.
+Vertex map member, in the Draco traversal order (neighbours in it are mostly neighbours on the
+surface): the three texel indices of each vertex sorted ascending, as zigzag planes (first-index
+deltas, second and third index offsets from the first), then the two coefficients of the second
+and third as uint8 ``round(16 b) + 8`` (b in [-0.5, 15.4] in steps of 1/16, zero exact); lzma.
+An index whose coefficient codes to zero is coded as the first. Measured on horse_gallop at W=96:
+32 kB, against 54 kB for int32 ids with uint16 coefficients.
 """
 
 from __future__ import annotations

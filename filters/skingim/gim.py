@@ -92,7 +92,6 @@ class GeometryImage:
     bary: np.ndarray | None = None
     chart_of_texel: np.ndarray | None = None
     seam_vertex: np.ndarray | None = None
-    vertex_uv: np.ndarray | None = None
     normals: np.ndarray | None = None
     info: dict = field(default_factory=dict)
 
@@ -487,11 +486,6 @@ def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, 
     chart_full = np.full((H, width), -1, dtype=np.int64)
     chart_full[:H0] = chart_img
     seam_vertex = np.concatenate([seam_orig, np.full(len(extras), -1, dtype=np.int64)])
-    # atlas coordinates (texel units) of every source vertex in a chart (a boundary vertex: one of
-    # its charts'); NaN for vertices outside every chart
-    vertex_uv = np.full((len(V), 2), np.nan)
-    cvx = np.flatnonzero(chart_of_vertex >= 0)
-    vertex_uv[vmap[cvx]] = UVp[cvx]
 
     X = sample_vertex_attribute(V, F, tri_full, bary_full)
     Q = quantize(X, offset, size)
@@ -538,7 +532,7 @@ def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, 
         width=width, height=H, valid=valid_full, Q=Q, offset=offset, size=size, strip=strip,
         excluded_cells=excluded.astype(np.int64), chart_rows=H0, seam_row=seam_row, n_seam=n_seam,
         charts=n_charts, l2_stretch=float(stretch_all), chart_stretch=stretch_chart, tri=tri_full,
-        bary=bary_full, chart_of_texel=chart_full, seam_vertex=seam_vertex, vertex_uv=vertex_uv, normals=nrm,
+        bary=bary_full, chart_of_texel=chart_full, seam_vertex=seam_vertex, normals=nrm,
         info={"mirrored_charts": int(mirrored.sum()), "face_stretch": stretch_face,
               "loose_charts": int(dropped.sum()), "pinned_vertices": int(len(pin)),
               "vertex_error": (err_vertex, err),

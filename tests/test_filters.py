@@ -130,7 +130,7 @@ def test_meshlab_parameters_bridge_converts_percentages_and_enums():
     assert te["type"] == "percentage" and te["min"] == 0.0 and te["max"] == 2.5 and te["default"] == 0.0
     assert params["skinning"]["choices"][:4] == ["auto", "orcs", "lbs", "dqs"]
     assert params["skinning"]["default"] == 0
-    assert params["width"]["default"] == 96 and "Range [32, 1024]" in params["width"]["tooltip"]  # auto_width
+    assert params["width"]["default"] == 64 and "Range [32, 1024]" in params["width"]["tooltip"]  # auto_width
     assert params["output_path"]["default"] == "horse.sgim" and params["output_path"]["ext"] == "*.sgim"
     err = json.loads(sf._meshlab_parameters("nope", json.dumps(ctx))[0])
     assert "unknown skingim filter 'nope'" in err["error"]

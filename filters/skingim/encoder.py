@@ -44,7 +44,7 @@ Defaults (measured with evaluation/bench_codec.py on the shared data): connectiv
 (the input's mesh: no resampling error, so corrections bound the error of every output vertex;
 on horse_gallop 1.94 bpvf at max HD 0.29 % against 1.48 bpvf at max 0.69 % for the geometry
 image's own mesh), 48 bones of the decomposition, LBS (its DT costs fewer bytes than ORCS's once
-corrected, and it needs no centers), width 3/4 of the connectivity "gim" one (`auto_width`),
+corrected, and it needs no centers), width half the connectivity "gim" one (`auto_width`),
 svtav1 crf 55, corrections above 0.3 %, and the DT video only where it costs less than the
 corrections it saves (``dt="auto"``).
 
@@ -286,10 +286,12 @@ def _rest_gim(V, F, width, lo, size, sample, position_bits, pin_vertices=None):
 
 def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
     """Default image width, rounded up to a multiple of 16, within 64..512: 128 for horse_gallop's
-    8431 vertices with connectivity "gim" (the texels are the output mesh), 3/4 of that with
-    "original" (the texels only carry the signals; pinned vertices keep the detail): 96 for
-    horse_gallop, 64 for elastic_cow and chicken_crossing."""
-    w = 128.0 * np.sqrt(max(int(n_vertices), 1) / 8431.0) * (0.75 if connectivity == "original" else 1.0)
+    8431 vertices with connectivity "gim" (the texels are the output mesh), half that with
+    "original" (the texels only carry the signals; pinned vertices keep the detail): 64 for
+    horse_gallop, elastic_cow and chicken_crossing. Measured with `make reproduce` at the same
+    error bound, W = 64 / 96 / 128 / 192 cost 1.86 / 1.94 / 2.09 / 2.69 bpvf on horse_gallop and
+    rise the same way on the other animations."""
+    w = 128.0 * np.sqrt(max(int(n_vertices), 1) / 8431.0) * (0.5 if connectivity == "original" else 1.0)
     return int(min(512, max(64, 16 * np.ceil(w / 16.0))))
 
 
@@ -308,7 +310,7 @@ def encode_animation(anim: Animation, out_path, *, width: int | None = None, bon
     ----------
     anim : Animation, P (k,n,3), F (m,3)
     out_path : output file (written atomically)
-    width : geometry image width W; None: `auto_width` (96 for horse_gallop with connectivity
+    width : geometry image width W; None: `auto_width` (64 for horse_gallop with connectivity
         "original", 128 with "gim")
     bones : bones of the decomposition when neither `skeleton` nor anim.skeleton is given (48:
         measured on horse_gallop at W=112 with the DT video, 24 / 32 / 48 bones give 2.61 / 2.28 /

@@ -743,7 +743,7 @@ def _meshlab_apply(name: str, request_json: str) -> tuple[str, bytes]:
 def _doc_default(p: Param) -> str:
     if callable(p.default):
         doc = {"_pow2_width": "power of two near sqrt(2 n), n = vertices of the current mesh",
-               "_codec_width": "the encoder's auto_width for the current mesh (96 for 8431 vertices)",
+               "_codec_width": "the encoder's auto_width for the current mesh (64 for 8431 vertices)",
                "_default_test_layer": "the layer in the middle of the document"}.get(
                    getattr(p.default, "__name__", ""), "depends on the document")
         return f"*{doc}*"

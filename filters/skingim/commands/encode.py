@@ -12,7 +12,7 @@ def register(sub) -> None:
     p.add_argument("path", help="animation (OBJ/PLY folder, .tar.gz, .npz, .glb, ...)")
     p.add_argument("-o", "--output", required=True, help="output .sgim file")
     p.add_argument("--width", type=int, default=DEFAULTS["width"],
-                   help="geometry image width W (default: automatic from the vertex count, 96 for "
+                   help="geometry image width W (default: automatic from the vertex count, 64 for "
                    "horse_gallop; 128 with --connectivity gim)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--bones", type=int, default=DEFAULTS["bones"],

@@ -42,7 +42,7 @@ Per frame k:
 
 Defaults (measured with evaluation/bench_codec.py on the shared data): connectivity "original"
 (the input's mesh: no resampling error, so corrections bound the error of every output vertex;
-on horse_gallop 1.94 bpvf at max HD 0.29 % against 1.48 bpvf at max 0.69 % for the geometry
+on horse_gallop 1.86 bpvf at max HD 0.29 % against 1.48 bpvf at max 0.69 % for the geometry
 image's own mesh), 48 bones of the decomposition, LBS (its DT costs fewer bytes than ORCS's once
 corrected, and it needs no centers), width half the connectivity "gim" one (`auto_width`),
 svtav1 crf 55, corrections above 0.3 %, and the DT video only where it costs less than the
@@ -91,7 +91,7 @@ __all__ = ["encode_animation", "DEFAULTS"]
 # LBS needs no centers texture and its DT costs fewer bytes than ORCS's at equal error; 12-bit rest
 # positions and poses cost nothing measurable in error (the corrections absorb them); connectivity
 # original, 48 bones, corrections above 0.3 % of each frame's diagonal and the DT video only where
-# it pays: horse_gallop at mean HD 0.029 %, max 0.29 % for 1.94 bpvf (see the module notes).
+# it pays: horse_gallop at mean HD 0.029 %, max 0.29 % for 1.86 bpvf (see the module notes).
 DEFAULTS = {"width": None, "bones": 48, "skinning": "auto", "codec": "svtav1", "quality": None,
             "connectivity": "original", "centers": "texture", "position_bits": 12, "pose_bits": 12,
             "max_texel_error": 0.3, "dt": "auto"}

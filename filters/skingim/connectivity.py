@@ -35,6 +35,7 @@ import lzma
 import numpy as np
 import scipy.sparse as sp
 
+from skingim.decoder import _byte_planes, _from_byte_planes, _unzigzag, _zigzag
 from skingim.errors import FormatError
 
 __all__ = ["encode_faces", "decode_faces", "encode_vertex_map", "decode_vertex_map", "canonical_faces"]
@@ -54,30 +55,6 @@ def _unlzma(data: bytes, what: str) -> bytes:
         raise FormatError(f"{what} is corrupt: {exc}") from None
 
 
-def _zigzag(x):
-    x = np.asarray(x, dtype=np.int64)
-    return np.where(x >= 0, 2 * x, -2 * x - 1)
-
-
-def _unzigzag(z):
-    z = np.asarray(z, dtype=np.int64)
-    return np.where(z & 1, -((z + 1) >> 1), z >> 1)
-
-
-def _planes(z: np.ndarray, nbytes: int) -> bytes:
-    z = np.asarray(z, dtype=np.uint64)
-    return b"".join(((z >> np.uint64(8 * s)) & np.uint64(0xFF)).astype(np.uint8).tobytes()
-                    for s in range(nbytes - 1, -1, -1))
-
-
-def _from_planes(raw: np.ndarray, nbytes: int, count: int) -> np.ndarray:
-    a = raw[: nbytes * count].reshape(nbytes, count).astype(np.uint64)
-    z = np.zeros(count, dtype=np.uint64)
-    for row in a:
-        z = (z << np.uint64(8)) | row
-    return z
-
-
 def canonical_faces(F: np.ndarray) -> np.ndarray:
     """Faces rotated to start at their smallest index (winding kept), sorted."""
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
@@ -87,7 +64,6 @@ def canonical_faces(F: np.ndarray) -> np.ndarray:
     rows = np.arange(len(F))
     S = np.stack([F[rows, (r + i) % 3] for i in range(3)], axis=1)
     return S[np.lexsort((S[:, 2], S[:, 1], S[:, 0]))]
-
 
 
 def _draco_encode(F: np.ndarray, n: int) -> bytes:
@@ -177,7 +153,7 @@ def encode_vertex_map(ids: np.ndarray, bary: np.ndarray, order: np.ndarray, lin:
     zero = np.concatenate([np.zeros((len(q), 1), bool), q == BARY_ZERO], axis=1)
     t = np.where(zero, t[:, :1], t)  # an unused id is coded as the first (offset 0)
     planes = np.stack([np.diff(t[:, 0], prepend=0), t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]])
-    return _lzma(_planes(_zigzag(planes), 4) + np.ascontiguousarray(q.T).tobytes())
+    return _lzma(_byte_planes(_zigzag(planes)) + np.ascontiguousarray(q.T).tobytes())
 
 
 def decode_vertex_map(data: bytes, n: int, lin: np.ndarray, order: np.ndarray) -> sp.csr_matrix:
@@ -185,7 +161,7 @@ def decode_vertex_map(data: bytes, n: int, lin: np.ndarray, order: np.ndarray) -
     raw = np.frombuffer(_unlzma(data, "vertex map"), dtype=np.uint8)
     if raw.size != 14 * n:
         raise FormatError(f"vertex map holds {raw.size} bytes, expected {14 * n}")
-    p = _unzigzag(_from_planes(raw, 4, 3 * n).reshape(3, n))
+    p = _unzigzag(_from_byte_planes(raw[: 12 * n].tobytes(), 3, n))
     first = np.cumsum(p[0])
     t = np.stack([first, first + p[1], first + p[2]], axis=1)
     lin = np.asarray(lin, dtype=np.int64)

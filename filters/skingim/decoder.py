@@ -556,12 +556,3 @@ class FixStream:
                 last = i
             pos += c
             yield i, v * self.step
-
-
-def decode_fixes(data: bytes, k: int, nv: int, step: float, temporal: bool = False) -> list:
-    """Inverse of `skingim.encoder.encode_fixes`: per frame (ids (p,), corrections (p,3) float64).
-
-    temporal: the coded values are residuals against the same id's value in the previous frame
-    (when that id was corrected there too). All frames at once; the decoder streams them through
-    `FixStream`."""
-    return list(FixStream(data, k, nv, step, temporal).frames())

@@ -77,6 +77,7 @@ from pathlib import Path
 import numpy as np
 
 from skingim.animation import Animation, Skeleton
+from skingim.connectivity import canonical_faces
 from skingim.container import ContainerWriter
 from skingim.decoder import FORMAT, FORMAT_VERSION, TexelSkinner, requantize16
 from skingim.errors import SkingimError
@@ -279,7 +280,7 @@ def _rest_gim(V, F, width, lo, size, sample, position_bits, pin_vertices=None):
     L = (1 << int(position_bits)) - 1
     Qb = np.rint(gi.Q.astype(np.float64) / QMAX * L).astype(np.int64)
     gi.Q = np.where(gi.valid[..., None], requantize16(Qb, position_bits), 0).astype(np.uint16)
-    gi.strip = _canonical_strip(gi.strip)
+    gi.strip = canonical_faces(gi.strip)
     lin, tri, bary = texel_correspondence(gi)
     return gi, lin, tri, bary, gi.positions().reshape(-1, 3)[lin]
 
@@ -812,17 +813,6 @@ def _split_texels(vals: np.ndarray, gi) -> tuple[np.ndarray, np.ndarray, np.ndar
     img[gi.vertex_texels()] = vals
     seam_lin = gi.seam_row * W + np.arange(gi.n_seam)
     return img[: cr * W].reshape(cr, W, -1), gi.valid[:cr], img[seam_lin]
-
-
-def _canonical_strip(S: np.ndarray) -> np.ndarray:
-    """Seam-strip triangles rotated to start at their smallest texel (orientation kept), sorted."""
-    S = np.asarray(S, dtype=np.int64).reshape(-1, 3)
-    if not len(S):
-        return S
-    r = np.argmin(S, axis=1)
-    rows = np.arange(len(S))
-    S = np.stack([S[rows, (r + i) % 3] for i in range(3)], axis=1)
-    return S[np.lexsort((S[:, 2], S[:, 1], S[:, 0]))]
 
 
 def _encode_seam(strip: np.ndarray, excluded: np.ndarray) -> bytes:

@@ -78,8 +78,10 @@ def test_validation_errors_name_the_parameter():
     with pytest.raises(SkingimError, match="skinning: index 7"):
         enc["skinning"].validate(7)
     assert enc["skinning"].validate(2) == "lbs"
-    with pytest.raises(SkingimError, match=r"target_error: 11 % is out of range \[0, 10\] %"):
-        enc["target_error"].validate(11)
+    with pytest.raises(SkingimError, match=r"target_error: 101 % is out of range \[0, 100\] %"):
+        enc["target_error"].validate(101)
+    with pytest.raises(SkingimError, match=r"max_texel_error: -1 % is out of range \[0, 100\] %"):
+        enc["max_texel_error"].validate(-1)
 
 
 def test_encode_rejects_mismatched_layers_naming_the_layer(tmp_path):
@@ -130,7 +132,7 @@ def test_meshlab_parameters_bridge_converts_percentages_and_enums():
     assert te["type"] == "percentage" and te["min"] == 0.0 and te["max"] == 2.5 and te["default"] == 0.0
     assert params["skinning"]["choices"][:4] == ["auto", "orcs", "lbs", "dqs"]
     assert params["skinning"]["default"] == 0
-    assert params["width"]["default"] == 64 and "Range [32, 1024]" in params["width"]["tooltip"]  # auto_width
+    assert params["width"]["default"] == 64 and "Range [0, 1024]" in params["width"]["tooltip"]  # auto_width
     assert params["output_path"]["default"] == "horse.sgim" and params["output_path"]["ext"] == "*.sgim"
     err = json.loads(sf._meshlab_parameters("nope", json.dumps(ctx))[0])
     assert "unknown skingim filter 'nope'" in err["error"]

@@ -246,10 +246,11 @@ def _frames_of(layers: Sequence[Layer], what: str) -> tuple[np.ndarray, np.ndarr
 
 def _codec_width(ctx: Context) -> int:
     """The encoder's automatic width (connectivity original) for the current layer."""
-    from skingim.encoder import auto_width
+    from skingim.codec.settings import REFERENCE_VERTICES, auto_width
 
     cur = ctx.current
-    return auto_width(cur.n_vertices if cur is not None and cur.n_vertices > 0 else 8431, "original")
+    return auto_width(cur.n_vertices if cur is not None and cur.n_vertices > 0 else REFERENCE_VERTICES,
+                      "original")
 
 
 def _pow2_width(ctx: Context) -> int:
@@ -303,17 +304,29 @@ def _apply_gim(layers: list[Layer], p: dict, progress: Progress) -> FilterResult
 
 # --------------------------------------------------------------------------------------------------
 # apply_skingim_encode
-def _codec_choices() -> tuple[str, ...]:
-    try:
-        from skingim.video import CODECS
-
-        return ("auto", *CODECS)
-    except ImportError:
-        return ("auto",)
+_PARAM_TYPES = {"int": "int", "float": "float", "percent": "percentage", "enum": "enum", "file": "file_open"}
 
 
-SKINNING_CHOICES = ("auto", "orcs", "lbs", "dqs")
-CONNECTIVITY_CHOICES = ("gim", "original")
+def _encode_params() -> tuple[Param, ...]:
+    """The encode filter's parameters: one per `EncodeSettings` field (an option's `off` value stands
+    for None, the width defaults to the encoder's automatic width for the current layer)."""
+    from skingim.codec.settings import options
+
+    out = []
+    for name, default, opt in options():
+        if opt.kind == "enum":
+            value = opt.resolved_choices().index(default)
+        elif name == "width":
+            value = _codec_width
+        elif default is None:
+            value = "" if opt.kind == "file" else opt.off
+        else:
+            value = default
+        lo = opt.lo if opt.off is None or opt.lo is None else min(opt.lo, opt.off)
+        tip = opt.help[:1].upper() + opt.help[1:] + "."
+        out.append(Param(name, _PARAM_TYPES[opt.kind], value, opt.label, tip, lo, opt.hi, choices=opt.choices,
+                         ext="*.json" if opt.kind == "file" else "", advanced=opt.advanced))
+    return tuple(out)
 
 
 def _apply_encode(layers: list[Layer], p: dict, progress: Progress) -> FilterResult:
@@ -326,23 +339,14 @@ def _apply_encode(layers: list[Layer], p: dict, progress: Progress) -> FilterRes
         raise SkingimError("output_path: give the .sgim file to write")
 
     from skingim.animation import Animation
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
+    from skingim.codec.settings import EncodeSettings, options
 
-    anim = Animation(P, F, p["fps"])
-    diag = _bbox_diag(P.reshape(-1, 3))
-    summary = encode_animation(
-        anim, out, width=p["width"], bones=p["bones"],
-        skeleton=p["skeleton_file"].strip() or None,
-        skinning=p["skinning"],
-        codec=None if p["codec"] == "auto" else p["codec"],
-        quality=p["quality"] if p["quality"] > 0 else None,
-        target_error=p["target_error"] if p["target_error"] > 0 else None,
-        connectivity=p["connectivity"], progress=progress)
-    values = dict(summary) if isinstance(summary, dict) else {"summary": str(summary)}
-    values.setdefault("frames", len(frames))
-    values.setdefault("path", out)
+    settings = EncodeSettings.from_options(**{name: p[name] for name, _, _ in options()})
+    summary = encode_animation(Animation(P, F, p["fps"]), out, settings.validate(), progress=progress)
+    values = {**summary, "path": out}
     return FilterResult(values, [], [f"skingim: encoded {len(frames)} layers as frames into {out} "
-                                     f"(bbox diagonal {diag:g})"])
+                                     f"(bbox diagonal {_bbox_diag(P.reshape(-1, 3)):g})"])
 
 
 # --------------------------------------------------------------------------------------------------
@@ -468,36 +472,10 @@ FILTERS: tuple[FilterSpec, ...] = (
                   lambda ctx: f"{ctx.current.name if ctx.current else 'animation'}.sgim",
                   "Output file", "The .sgim file to write.", ext="*.sgim"),
             Param("fps", "float", 30.0, "Frames per second", "Playback rate stored in the file.", 1e-3, 1000),
-            Param("width", "int", _codec_width, "Geometry image width",
-                  "Width of the geometry images in texels (default: the encoder's automatic width for "
-                  "the current layer's vertex count).", 32, 1024),
-            Param("bones", "int", 48, "Bones",
-                  "Number of bones of the skinning decomposition (ignored with a skeleton file).", 1, 512),
-            Param("skeleton_file", "file_open", "", "Skeleton file",
-                  "Optional skeleton (skingim JSON or libigl TGF); empty: bones are found by decomposition.",
-                  ext="*.json *.tgf"),
-            Param("skinning", "enum", 0, "Skinning",
-                  "auto: orcs with a skeleton file, lbs with the decomposition (fitted for lbs); orcs: "
-                  "optimized centers of rotation; lbs: linear blend; dqs: dual quaternions.",
-                  choices=SKINNING_CHOICES),
-            Param("codec", "enum", 0, "Video codec",
-                  "Codec of the differential texture video; auto: the encoder's default.",
-                  choices=_codec_choices),
-            Param("quality", "int", 0, "Quality",
-                  "The codec's quality number (crf/qscale, lower is better); 0: codec default or set by "
-                  "target error.", 0, 63, advanced=True),
-            Param("target_error", "percentage", 0.0, "Target error",
-                  "Largest error of any output vertex (connectivity original) or texel (gim), % of each "
-                  "frame's bbox diagonal; the encoder then picks the cheapest quality. 0: use quality "
-                  "(errors above 0.3 % are corrected).",
-                  0.0, 10.0),
-            Param("connectivity", "enum", CONNECTIVITY_CHOICES.index("original"), "Connectivity",
-                  "original: keep the input's vertices and faces (default); gim: decode to the "
-                  "geometry-image mesh, as in the paper.",
-                  choices=CONNECTIVITY_CHOICES),
+            *_encode_params(),
         ),
         apply=_apply_encode,
-        returns=(("(encoder summary)", "bytes, bpvf, errors, timings: see skingim.encoder"),),
+        returns=(("(encoder summary)", "bytes, bpvf, errors, timings: see skingim.codec.encoder"),),
     ),
     FilterSpec(
         name="apply_skingim_decode",
@@ -743,7 +721,7 @@ def _meshlab_apply(name: str, request_json: str) -> tuple[str, bytes]:
 def _doc_default(p: Param) -> str:
     if callable(p.default):
         doc = {"_pow2_width": "power of two near sqrt(2 n), n = vertices of the current mesh",
-               "_codec_width": "the encoder's auto_width for the current mesh (64 for 8431 vertices)",
+               "_codec_width": "the encoder's auto_width for the current mesh",
                "_default_test_layer": "the layer in the middle of the document"}.get(
                    getattr(p.default, "__name__", ""), "depends on the document")
         return f"*{doc}*"

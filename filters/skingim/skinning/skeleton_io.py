@@ -239,3 +239,26 @@ def skeleton_from_dict(d: dict) -> Skeleton:
     except (KeyError, TypeError, ValueError) as exc:
         raise FormatError(f"malformed skeleton dict: {exc}") from None
     return Skeleton(R=R, T=T, W=W, names=names, parents=parents, rest=rest)
+
+
+
+def read_skeleton_json(path) -> Skeleton:
+    """Read a skeleton JSON: a `skeleton_to_dict` dict, or the file `skingim decompose -o` writes
+    (`skingim.decompose.write_skeleton_json`)."""
+    import json
+
+    try:
+        with open(path) as fh:
+            d = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"{path}: not JSON ({exc})") from None
+    except OSError as exc:
+        raise FormatError(f"{path}: {exc.strerror}") from None
+    try:
+        if isinstance(d, dict) and d.get("format") == SKELETON_FORMAT:
+            return skeleton_from_dict(d)
+        from skingim.decompose import skeleton_from_json_dict
+
+        return skeleton_from_json_dict(d if isinstance(d, dict) else {})
+    except FormatError as exc:
+        raise FormatError(f"{path}: {exc}") from None

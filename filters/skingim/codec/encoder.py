@@ -1,0 +1,134 @@
+"""Encoder: mesh animation -> `.sgim` (skinning + differential texture video).
+
+`encode_animation` validates the settings, runs the three stages - `stages.skeleton` (read or
+fit the skeleton), `stages.rest` (geometry image, skinning maps, centers, vertex map) and
+`stages.stream` (poses, DT video, corrections) - and writes the manifest and the members into a
+container (`skingim.container`, written atomically). The members' byte layouts are in the member
+modules of `skingim.codec`; the manifest in `skingim.codec.manifest`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from skingim.animation import Animation
+from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video
+from skingim.codec.scales import encode_scales
+from skingim.codec.settings import EncodeSettings
+from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
+from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
+from skingim.codec.stages.stream import StreamStage, stream_stage
+from skingim.container import ContainerReader, ContainerWriter
+from skingim.errors import SkingimError
+from skingim.metrics import bpvf, ply_frame_bytes, stream_kBps
+from skingim.progress import null_progress
+
+__all__ = ["encode_animation", "rate_summary"]
+
+
+def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
+                     decompose_params=None, **options) -> dict:
+    """Encode an animation into a `.sgim` file.
+
+    Parameters
+    ----------
+    anim : Animation, P (k,n,3), F (m,3)
+    out_path : output file (written atomically)
+    settings : EncodeSettings (default: the defaults); keyword `options` override its fields
+    progress : callback progress(done, total, message)
+    decompose_params : skingim.decompose.DecomposeParams overriding the settings' bones
+
+    Returns
+    -------
+    dict summary (the CLI's JSON keys; see `rate_summary`)
+    """
+    s = dataclasses.replace(settings or EncodeSettings(), **options).validate()
+    out_path = Path(out_path)
+    if not out_path.parent.exists():
+        raise SkingimError(f"{out_path.parent}: output folder does not exist")
+    report = progress or null_progress
+    t0 = time.perf_counter()
+    box = quantization_box(anim, s)
+    sk = skeleton_stage(anim, s, report, decompose_params)
+    rest = rest_stage(anim, s, box, sk, report)
+    seconds_static = time.perf_counter() - t0
+    fd, tmp_video = tempfile.mkstemp(prefix=".sgim-video-", dir=out_path.parent)
+    os.close(fd)
+    try:
+        st = stream_stage(anim, s, box, sk.skel, rest, tmp_video, report)
+        manifest = _manifest(anim, s, box, sk, rest, st)
+        with ContainerWriter(out_path, manifest.to_json()) as cw:
+            for name, data in rest.members.items():
+                cw.add(name, data)
+            cw.add("poses", st.pose_bytes, section="stream")
+            with cw.add_stream("dt_video") as member, open(tmp_video, "rb") as fh:
+                while chunk := fh.read(1 << 20):
+                    member.write(chunk)
+            cw.add("dt_scales", encode_scales(st.scales), section="stream")
+            if st.fix_bytes is not None:
+                cw.add("dt_fix", st.fix_bytes, section="stream")
+    finally:
+        if os.path.exists(tmp_video):
+            os.remove(tmp_video)
+    with ContainerReader(out_path) as r:
+        summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, anim.n_frames,
+                               manifest.video.fps)
+    summary.update({
+        "width": rest.gi.width, "height": rest.gi.height, "bones": sk.skel.n_bones, "codec": s.codec,
+        "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
+        "texels": len(rest.lin), "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
+        "frames_per_second_encode": anim.n_frames / max(st.seconds, 1e-9),
+        "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
+    if st.search is not None:
+        summary["quality_search"] = st.search
+    return summary
+
+
+def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
+              st: StreamStage) -> Manifest:
+    gi, skel, k = rest.gi, sk.skel, anim.n_frames
+    b = skel.n_bones
+    fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
+    members = list(rest.members) + ["poses", "dt_video", "dt_scales"]
+    members += ["dt_fix"] if st.fix_bytes is not None else []
+    return Manifest(
+        gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
+        position_bits=int(s.position_bits), strip_triangles=int(len(gi.strip)),
+        excluded_cells=int(len(gi.excluded_cells)),
+        offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
+        skeleton=Skeleton(b, list(skel.names) if skel.names else [f"bone{j}" for j in range(b)],
+                          [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))],
+                          sk.source),
+        skinning=sk.skinning, map_bits=sk.map_bits, centers=s.centers if sk.skinning == "orcs" else None,
+        video=Video("dt_video", s.codec, st.quality, (gi.height, gi.width), k, fps),
+        poses={"member": "poses", **st.pose_header}, dt=st.dt, connectivity=s.connectivity,
+        source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
+                "fps": fps, "diag": box.diag},
+        members=members, corrections=None if st.fix_info is None else Corrections(**st.fix_info),
+        original=None if rest.original is None else Original(**rest.original),
+        metadata={"tool": "skingim", "width": rest.width, "skeleton_source": sk.source,
+                  "scale_quantile": s.scale_quantile, "quality_search": st.search})
+
+
+def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dict:
+    """Rate figures of a container: bytes of the rest package (header and manifest included) and
+    of the stream, bpvf over the input vertex count, ratios against one binary PLY frame."""
+    stream = int(section_sizes["stream"])
+    total = int(section_sizes["total"])
+    rest = total - stream
+    per_frame = stream / k
+    ply = ply_frame_bytes(n, m)
+    return {
+        "frames": int(k), "vertices": int(n),
+        "bytes_rest": rest, "bytes_stream": stream, "bytes_total": total,
+        "bytes_per_frame_stream": per_frame,
+        "bpvf_total": bpvf(total, n, k), "bpvf_stream": bpvf(stream, n, k),
+        "ratio_rest_vs_ply": ply / rest, "ratio_stream_vs_ply": ply / per_frame,
+        "stream_kBps": stream_kBps(per_frame, fps),
+    }

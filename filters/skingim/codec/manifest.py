@@ -1,0 +1,213 @@
+"""The manifest of a `.sgim` stream: what the members are and how to read them.
+
+`Manifest.to_json` gives the dict the container stores (JSON, sorted keys); `Manifest.from_json`
+reads one back and raises FormatError naming the first missing or malformed entry. Sections:
+
+``format`` "skingim.sgim", ``format_version`` 2; ``gim`` the geometry image's main dict without its
+seam tables (those are the ``seam`` member); ``rest`` position bits, strip / excluded-cell counts
+and encodings; ``model`` the quantization box; ``skeleton`` bones, names, parents, source;
+``skinning`` method, map bits, centers; ``textures`` the texture members; ``video`` the DT video
+(member, codec, quality, shape, frames, fps); ``stream`` the poses header, the DT scales and the
+corrections (``dt_fix``: step, threshold, domain, prediction); ``dt``; ``connectivity``;
+``original`` (connectivity "original": counts and encodings of ``faces`` / ``vertex_map``);
+``source`` the input's counts, fps and diagonal; ``metadata`` (informative only); ``members`` the
+member names in container order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from skingim.errors import FormatError
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "Manifest", "Skeleton", "Video", "Corrections", "Original"]
+
+FORMAT = "skingim.sgim"
+FORMAT_VERSION = 2
+
+
+def _get(m, *keys, default=KeyError):
+    cur = m
+    try:
+        for k in keys:
+            cur = cur[k]
+    except (KeyError, TypeError, IndexError):
+        if default is not KeyError:
+            return default
+        raise FormatError(f"manifest lacks {'.'.join(map(str, keys))}") from None
+    return cur
+
+
+def _typed(value, kind, what: str):
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        raise FormatError(f"manifest entry {what} is malformed: {value!r}") from None
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    bones: int
+    names: list
+    parents: list
+    source: str
+
+    def to_json(self) -> dict:
+        return {"bones": self.bones, "names": self.names, "parents": self.parents, "source": self.source}
+
+
+@dataclass(frozen=True)
+class Video:
+    member: str
+    codec: str
+    quality: int | None
+    shape: tuple[int, int]
+    frames: int
+    fps: float
+
+    def to_json(self) -> dict:
+        return {"member": self.member, "codec": self.codec, "quality": self.quality, "lossless": False,
+                "shape": list(self.shape), "frames": self.frames, "fps": self.fps}
+
+
+@dataclass(frozen=True)
+class Corrections:
+    member: str
+    step: float
+    threshold: float
+    domain: str  # "texel" (before the vertex map) or "vertex" (after it)
+    prediction: str  # "none" or "previous-frame"
+
+    def to_json(self) -> dict:
+        return {"member": self.member, "step": self.step, "threshold": self.threshold, "domain": self.domain,
+                "prediction": self.prediction}
+
+
+@dataclass(frozen=True)
+class Original:
+    vertices: int
+    faces: int
+    face_encoding: str
+    map_encoding: str
+    pinned: int
+
+    def to_json(self) -> dict:
+        return {"vertices": self.vertices, "faces": self.faces, "face_encoding": self.face_encoding,
+                "map_encoding": self.map_encoding, "pinned": self.pinned}
+
+
+@dataclass(frozen=True)
+class Manifest:
+    gim: dict
+    position_bits: int
+    strip_triangles: int
+    excluded_cells: int
+    offset: list
+    size: list
+    skeleton: Skeleton
+    skinning: str
+    map_bits: int
+    centers: str | None
+    video: Video
+    poses: dict  # the poses header (`skingim.codec.poses.encode_poses`) with its member name
+    dt: bool
+    connectivity: str
+    source: dict
+    members: list
+    corrections: Corrections | None = None
+    original: Original | None = None
+    metadata: dict = field(default_factory=dict)
+
+    def texture_bits(self) -> list[tuple[str, int, str]]:
+        out = [("mcgim", self.position_bits, "pred-lzma"), ("ism", self.map_bits, "planes-lzma"),
+               ("wsm", self.map_bits, "planes-lzma")]
+        return out + ([("cor", 16, "pred-lzma")] if "cor" in self.members else [])
+
+    def to_json(self) -> dict:
+        H, W = self.video.shape
+        stream = {"poses": self.poses, "dt_scales": {"member": "dt_scales", "dtype": "<f4", "channels": 3,
+                                                     "convention": "DT = (D - 0.5) * 2 s"}}
+        if self.corrections is not None:
+            stream["dt_fix"] = self.corrections.to_json()
+        out = {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "gim": self.gim,
+            "rest": {"position_bits": self.position_bits, "strip_triangles": self.strip_triangles,
+                     "excluded_cells": self.excluded_cells, "texture_encoding": "pred-lzma",
+                     "map_encoding": "planes-lzma"},
+            "model": {"offset": self.offset, "size": self.size},
+            "skeleton": self.skeleton.to_json(),
+            "skinning": {"method": self.skinning, "map_bits": self.map_bits, "centers": self.centers},
+            "textures": [{"member": name, "kind": name, "width": W, "height": H, "bits": bits,
+                          "encoding": enc} for name, bits, enc in self.texture_bits()],
+            "video": self.video.to_json(), "stream": stream, "dt": self.dt,
+            "connectivity": self.connectivity, "source": self.source, "metadata": self.metadata,
+            "members": self.members,
+        }
+        if self.original is not None:
+            out["original"] = self.original.to_json()
+        return out
+
+    @classmethod
+    def from_json(cls, m: dict, path="") -> Manifest:
+        """Read a stored manifest; raises FormatError (prefixed with `path`) on a wrong format,
+        version or a missing or malformed entry."""
+        if not isinstance(m, dict) or m.get("format") != FORMAT:
+            fmt = m.get("format") if isinstance(m, dict) else None
+            raise FormatError(f"{path}: not a skingim animation stream (format {fmt!r})")
+        if m.get("format_version") != FORMAT_VERSION:
+            raise FormatError(f"{path}: unsupported stream version {m.get('format_version')!r} "
+                              f"(this build reads {FORMAT_VERSION})")
+        try:
+            return cls._parse(m)
+        except FormatError as exc:
+            msg = str(exc)
+            raise FormatError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+
+    @classmethod
+    def _parse(cls, m: dict) -> Manifest:
+        vid = _get(m, "video")
+        shape = _get(vid, "shape")
+        if not isinstance(shape, list) or len(shape) != 2:
+            raise FormatError(f"manifest entry video.shape is malformed: {shape!r}")
+        video = Video(str(_get(vid, "member")), str(_get(vid, "codec")), vid.get("quality"),
+                      (_typed(shape[0], int, "video.shape"), _typed(shape[1], int, "video.shape")),
+                      _typed(_get(vid, "frames"), int, "video.frames"),
+                      _typed(vid.get("fps", 30.0), float, "video.fps"))
+        fx = _get(m, "stream", "dt_fix", default=None)
+        corr = None
+        if fx is not None:
+            corr = Corrections(str(_get(fx, "member")), _typed(_get(fx, "step"), float, "dt_fix.step"),
+                               _typed(fx.get("threshold", 0.0), float, "dt_fix.threshold"),
+                               fx.get("domain", "texel"), fx.get("prediction", "none"))
+            if corr.domain not in ("texel", "vertex"):
+                raise FormatError(f"unknown correction domain {corr.domain!r}")
+            if corr.prediction not in ("none", "previous-frame"):
+                raise FormatError(f"unknown correction prediction {corr.prediction!r}")
+        connectivity = m.get("connectivity", "gim")
+        if connectivity not in ("gim", "original"):
+            raise FormatError(f"unknown connectivity {connectivity!r}")
+        original = None
+        if connectivity == "original":
+            o = _get(m, "original")
+            original = Original(_typed(_get(o, "vertices"), int, "original.vertices"),
+                                _typed(_get(o, "faces"), int, "original.faces"),
+                                str(o.get("face_encoding")), str(o.get("map_encoding")),
+                                int(o.get("pinned", 0)))
+        sk, rp = _get(m, "skinning"), _get(m, "rest")
+        members = _get(m, "members")
+        if not isinstance(members, list):
+            raise FormatError("manifest entry members is malformed")
+        return cls(
+            gim=dict(_get(m, "gim")),
+            position_bits=_typed(_get(rp, "position_bits"), int, "rest.position_bits"),
+            strip_triangles=_typed(_get(rp, "strip_triangles"), int, "rest.strip_triangles"),
+            excluded_cells=_typed(_get(rp, "excluded_cells"), int, "rest.excluded_cells"),
+            offset=_get(m, "model", "offset", default=None), size=_get(m, "model", "size", default=None),
+            skeleton=Skeleton(_typed(_get(m, "skeleton", "bones"), int, "skeleton.bones"),
+                              _get(m, "skeleton", "names", default=[]),
+                              _get(m, "skeleton", "parents", default=[]),
+                              _get(m, "skeleton", "source", default="")),
+            skinning=str(_get(sk, "method")), map_bits=_typed(_get(sk, "map_bits"), int, "skinning.map_bits"),
+            centers=sk.get("centers"), video=video, poses=dict(_get(m, "stream", "poses")),
+            dt=bool(m.get("dt", True)), connectivity=connectivity, source=dict(m.get("source", {})),
+            members=members, corrections=corr, original=original, metadata=dict(m.get("metadata") or {}))

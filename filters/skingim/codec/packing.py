@@ -1,0 +1,72 @@
+"""Byte-level building blocks of the stream members: zigzag, byte planes, lzma.
+
+Integer residuals are zigzag-mapped to unsigned integers (0, -1, 1, -2, ... -> 0, 1, 2, 3, ...) and
+split into byte planes, most significant first: small residuals leave the high planes almost all
+zero, which lzma then codes in a few bytes. Every lzma member goes through `pack` / `unpack`, so a
+corrupt or truncated member always ends in one `FormatError` naming it.
+"""
+
+from __future__ import annotations
+
+import lzma
+
+import numpy as np
+
+from skingim.errors import FormatError
+
+__all__ = ["pack", "unpack", "zigzag", "unzigzag", "byte_planes", "from_byte_planes"]
+
+LZMA_PRESET = 9 | lzma.PRESET_EXTREME
+
+
+def pack(data: bytes) -> bytes:
+    """lzma (xz container, preset 9 extreme) of `data`."""
+    return lzma.compress(data, preset=LZMA_PRESET)
+
+
+def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:
+    """Inverse of `pack`; raises FormatError naming `what` when the data is corrupt or truncated.
+
+    With `max_size` the decompression stops after that many bytes and a member that would expand
+    beyond it is refused, so a hostile member cannot make the decoder allocate more than its
+    declared shape.
+    """
+    dec = lzma.LZMADecompressor()
+    limit = -1 if max_size is None else int(max_size)
+    try:
+        raw = dec.decompress(bytes(data), limit)
+        if not dec.eof and max_size is not None and len(raw) >= limit and dec.decompress(b"", 1):
+            raise FormatError(f"{what} holds more than the {limit} bytes expected")
+    except lzma.LZMAError as exc:
+        raise FormatError(f"{what} is corrupt: {exc}") from None
+    if not dec.eof:
+        raise FormatError(f"{what} is corrupt: compressed data ended before the end-of-stream marker")
+    return raw
+
+
+def zigzag(x: np.ndarray) -> np.ndarray:
+    """Signed integers -> uint64 (0, -1, 1, -2 ... -> 0, 1, 2, 3 ...)."""
+    x = np.asarray(x, dtype=np.int64)
+    return np.where(x >= 0, 2 * x, -2 * x - 1).astype(np.uint64)
+
+
+def unzigzag(z: np.ndarray) -> np.ndarray:
+    """Inverse of `zigzag` (int64)."""
+    z = z.astype(np.int64)
+    return np.where(z & 1, -((z + 1) >> 1), z >> 1)
+
+
+def byte_planes(z: np.ndarray) -> bytes:
+    """(c, p) uint64 (< 2^32) -> 4 byte planes per channel, most significant first."""
+    z = z.astype(np.uint64)
+    return b"".join(((z >> np.uint64(8 * s)) & np.uint64(0xFF)).astype(np.uint8).tobytes()
+                    for s in (3, 2, 1, 0))
+
+
+def from_byte_planes(data: bytes, c: int, p: int, what: str = "texture residuals") -> np.ndarray:
+    """Inverse of `byte_planes`: (c, p) uint64."""
+    a = np.frombuffer(data, dtype=np.uint8)
+    if a.size != 4 * c * p:
+        raise FormatError(f"{what} hold {a.size} bytes, expected {4 * c * p}")
+    a = a.reshape(4, c, p).astype(np.uint64)
+    return (a[0] << np.uint64(24)) | (a[1] << np.uint64(16)) | (a[2] << np.uint64(8)) | a[3]

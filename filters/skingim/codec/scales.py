@@ -1,0 +1,25 @@
+"""Member ``dt_scales``: the per-frame, per-axis scale s of the DT video (DT = (D - 0.5) * 2 s).
+
+Layout: (k,3) float32 little-endian, frame by frame, uncompressed (12 bytes a frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skingim.errors import FormatError
+
+__all__ = ["encode_scales", "decode_scales"]
+
+
+def encode_scales(scales: np.ndarray) -> bytes:
+    """(k,3) -> bytes."""
+    return np.ascontiguousarray(scales, dtype="<f4").tobytes()
+
+
+def decode_scales(data: bytes, k: int) -> np.ndarray:
+    """Inverse of `encode_scales`: (k,3) float64."""
+    sc = np.frombuffer(data, dtype="<f4")
+    if sc.size != 3 * k:
+        raise FormatError(f"dt_scales holds {sc.size} values, expected {3 * k}")
+    return sc.reshape(k, 3).astype(np.float64)

@@ -1,0 +1,264 @@
+"""Every encoder option, declared once: `EncodeSettings`.
+
+Each field carries its default and an `Option` (label, help, kind, range, choices). The command
+line (`skingim encode`) and the MeshLab / pymeshlab filter (`apply_skingim_encode`) build their
+parameters from these fields (`cli_arguments`, and `skingim.filters`), and `EncodeSettings.validate`
+checks every value before the encoder does any work.
+
+Optional numeric options take ``None`` in Python; on the command line and in the filter their
+`Option.off` value (0, or -1 for the quality) stands for ``None``.
+
+Defaults are the ones measured best over the shared data (evaluation/bench_codec.py, figures in
+README.md): the decomposition's 48 bones with LBS (its DT costs fewer bytes than ORCS's once
+corrected, and it needs no centers texture), 12-bit rest positions and poses (the corrections
+absorb the quantization), connectivity "original", corrections above 0.3 % of each frame's
+diagonal, svtav1 at crf 55 and the DT video only where it costs less than the corrections it saves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from skingim.errors import SkingimError
+from skingim.video import CODECS, DEFAULT_CODEC
+
+__all__ = ["EncodeSettings", "Option", "auto_width", "options", "DEFAULT_QUALITY", "REFERENCE_VERTICES",
+           "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
+
+# The automatic width scales with the square root of the vertex count from one reference: the
+# paper's horse (horse_gallop, 8431 vertices), for which W = 128 was measured the cheapest at the
+# default error bound with connectivity "gim" (with "original" half of it, see `auto_width`).
+REFERENCE_VERTICES = 8431
+REFERENCE_WIDTH = 128
+# frames x vertices the decomposition works on at once (its memory is about 100 bytes per
+# vertex-frame): longer animations get their weights from evenly spaced frames
+DECOMPOSE_VERTEX_FRAMES = 1_200_000
+# the video quality when neither a quality nor a target error is given (other codecs: their own)
+DEFAULT_QUALITY = {"svtav1": 55}
+
+
+def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
+    """Default image width: REFERENCE_WIDTH * sqrt(n / REFERENCE_VERTICES), halved with connectivity
+    "original" (the texels then only carry the signals; pinned vertices keep the detail), rounded up
+    to a multiple of 16 and kept within 64..512."""
+    w = REFERENCE_WIDTH * np.sqrt(max(int(n_vertices), 1) / REFERENCE_VERTICES)
+    w *= 0.5 if connectivity == "original" else 1.0
+    return int(min(512, max(64, 16 * np.ceil(w / 16.0))))
+
+
+@dataclass(frozen=True)
+class Option:
+    """How an `EncodeSettings` field is presented and checked.
+
+    kind : "int", "float", "percent" (percent of the bbox diagonal), "enum" or "file"
+    lo, hi : inclusive range of a number (None: unbounded)
+    choices : enum values (or a function returning them)
+    off : the CLI / filter value that stands for None (optional numbers only)
+    group : options of one group exclude each other on the command line
+    advanced : shown in the filter dialog's advanced section
+    """
+
+    label: str
+    help: str
+    kind: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: Sequence[str] | Callable[[], Sequence[str]] = ()
+    off: float | None = None
+    group: str = ""
+    advanced: bool = False
+
+    def resolved_choices(self) -> tuple[str, ...]:
+        return tuple(self.choices() if callable(self.choices) else self.choices)
+
+    def range_text(self) -> str:
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        return f"[{lo}, {hi}]"
+
+
+def _opt(default, label: str, help: str, kind: str, lo=None, hi=None, **kw):
+    return field(default=default, metadata={"option": Option(label, help, kind, lo, hi, **kw)})
+
+
+def _codecs() -> tuple[str, ...]:
+    return tuple(CODECS)
+
+
+@dataclass(frozen=True)
+class EncodeSettings:
+    """The encoder's options (see each field's `Option` for its meaning and range)."""
+
+    width: int | None = _opt(
+        None, "Geometry image width",
+        "geometry image width W in texels; 0: automatic from the vertex count (auto_width)",
+        "int", 32, 1024, off=0)
+    bones: int = _opt(48, "Bones", "bones of the skinning decomposition (ignored with a skeleton)",
+                      "int", 1, 512, group="skeleton")
+    skeleton: Any = _opt(
+        None, "Skeleton file",
+        "skeleton JSON (skingim decompose -o) used instead of decomposing; empty: decompose",
+        "file", group="skeleton")
+    skinning: str = _opt(
+        "auto", "Skinning",
+        "skinning of the texels: auto (orcs with a given skeleton, lbs with the decomposition, which "
+        "is fitted for lbs), orcs (optimized centers of rotation), lbs (linear blend), dqs (dual "
+        "quaternions)", "enum", choices=("auto", "orcs", "lbs", "dqs"))
+    codec: str = _opt(DEFAULT_CODEC, "Video codec", "codec of the differential texture (DT) video",
+                      "enum", choices=_codecs)
+    quality: int | None = _opt(
+        None, "Quality",
+        "codec quality (crf / qscale, lower is better); -1: the codec's default (svtav1 55) or the "
+        "one the target error picks", "int", 0, 63, off=-1, group="quality", advanced=True)
+    target_error: float | None = _opt(
+        None, "Target error",
+        "largest error of any output vertex (texel with connectivity gim), percent of each frame's "
+        "bbox diagonal: sets the correction threshold and picks the cheapest video quality; 0: off",
+        "percent", 0, 100, off=0, group="quality")
+    connectivity: str = _opt(
+        "original", "Connectivity",
+        "original: the input's vertices and faces; gim: the geometry image's own mesh, as in the paper",
+        "enum", choices=("original", "gim"))
+    centers: str = _opt("texture", "ORCS centers",
+                        "ORCS centers of rotation: a stored texture, or recomputed by the decoder",
+                        "enum", choices=("texture", "recompute"), advanced=True)
+    scale_quantile: float = _opt(1.0, "DT scale quantile",
+                                 "quantile of |DT| used as each frame's DT scale (1: the maximum, "
+                                 "no clipping)", "float", 0.5, 1.0, advanced=True)
+    dt: str = _opt("auto", "DT video",
+                   "auto: code the stream with and without the DT video and keep the smaller (same "
+                   "error bound); on; off: skinning plus corrections", "enum", choices=("auto", "on", "off"))
+    position_bits: int = _opt(12, "Position bits", "bits of the rest positions in the container",
+                              "int", 8, 16, advanced=True)
+    map_bits: int | None = _opt(None, "Skinning map bits",
+                                "bits of the skinning maps, 8 or 16; 0: 8 when the bones fit",
+                                "int", 8, 16, off=0, advanced=True)
+    max_texel_error: float | None = _opt(
+        0.3, "Correction threshold",
+        "closed-loop corrections for output vertices (texels with connectivity gim) whose decoded "
+        "error exceeds this, percent of the smallest frame's bbox diagonal; 0: no corrections",
+        "percent", 0, 100, off=0)
+    pose_bits: int = _opt(12, "Pose bits", "bits per quantized quaternion component and translation",
+                          "int", 8, 16, advanced=True)
+    weight_threshold: float = _opt(0.0, "Weight threshold",
+                                   "texel influences below it are dropped (0: keep 4)", "float", 0.0, 0.5,
+                                   advanced=True)
+    dt_scale: float | None = _opt(
+        None, "Fixed DT scale",
+        "one DT scale for every frame and axis, percent of the diagonal (the paper's setting; larger "
+        "values are clipped); 0: per frame", "percent", 0, 100, off=0, advanced=True)
+    pin_above: float | None = _opt(
+        0.5, "Pin above",
+        "connectivity original: vertices whose best texel combination misses them by more than this "
+        "times the correction threshold become exact seam texels; 0: no pinning",
+        "float", 0, 100, off=0, advanced=True)
+    decompose_frames: int | None = _opt(
+        None, "Decomposition frames",
+        "the decomposition fits its weights on at most this many evenly spaced frames; 0: "
+        "1.2 million vertex-frames, at least 100 frames", "int", 2, 1_000_000, off=0, advanced=True)
+
+    def __post_init__(self):
+        if isinstance(self.dt, bool):  # the Python API also takes dt=True / False
+            object.__setattr__(self, "dt", "on" if self.dt else "off")
+
+    # ---------------------------------------------------------------------------------------------
+    @classmethod
+    def from_options(cls, **values) -> EncodeSettings:
+        """Settings from CLI / filter values: an option's `off` value (or an empty file) means None."""
+        out = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in values:
+                continue
+            v, opt = values[f.name], f.metadata["option"]
+            if (opt.off is not None and v is not None and v == opt.off) or (opt.kind == "file" and v == ""):
+                v = None
+            out[f.name] = v
+        return cls(**out)
+
+    def validate(self) -> EncodeSettings:
+        """Check every option against its kind and range; raises SkingimError (one line)."""
+        for f in dataclasses.fields(self):
+            _check(f.name, getattr(self, f.name), f.metadata["option"])
+        qr = CODECS[self.codec].quality_range
+        if self.quality is not None and (qr is None or not (qr[0] <= int(self.quality) <= qr[1])):
+            what = ("has no quality setting" if qr is None
+                    else f"quality {self.quality} outside {qr[0]}..{qr[1]}")
+            raise SkingimError(f"codec {self.codec!r}: {what}")
+        if self.target_error is not None and self.quality is not None:
+            raise SkingimError("give either a quality or a target error, not both")
+        if self.target_error is not None and not self.target_error > 0:
+            raise SkingimError(f"target error must be positive, got {self.target_error}")
+        if self.map_bits not in (None, 8, 16):
+            raise SkingimError(f"map bits must be 8 or 16, got {self.map_bits}")
+        return self
+
+    # ---------------------------------------------------------------------------------------------
+    @property
+    def use_dt(self) -> bool | str:
+        """The DT setting as the stream stage takes it: True, False or "auto"."""
+        return {"auto": "auto", "on": True, "off": False}[self.dt]
+
+    @property
+    def threshold_pct(self) -> float | None:
+        """The correction threshold in percent: the target error when given, else max_texel_error."""
+        return self.target_error if self.target_error is not None else self.max_texel_error
+
+    def default_quality(self) -> int | None:
+        return self.quality if self.quality is not None else DEFAULT_QUALITY.get(self.codec)
+
+
+def _check(name: str, value, opt: Option) -> None:
+    flag = name
+    if value is None:
+        if opt.off is None and opt.kind not in ("file",):
+            raise SkingimError(f"{flag}: a value is required")
+        return
+    if opt.kind == "enum":
+        choices = opt.resolved_choices()
+        if value not in choices:
+            raise SkingimError(f"{flag}: {value!r} is not one of {', '.join(choices)}")
+        return
+    if opt.kind == "file":
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise SkingimError(f"{flag}: {value!r} is not a number")
+    if opt.kind == "int" and int(value) != value:
+        raise SkingimError(f"{flag}: {value!r} is not an integer")
+    if not math.isfinite(float(value)):
+        raise SkingimError(f"{flag}: {value} is not a finite number")
+    if (opt.lo is not None and value < opt.lo) or (opt.hi is not None and value > opt.hi):
+        raise SkingimError(f"{flag}: {value:g} is out of range {opt.range_text()}")
+
+
+def options() -> list[tuple[str, Any, Option]]:
+    """(name, default, Option) of every encoder option, in declaration order."""
+    return [(f.name, f.default, f.metadata["option"]) for f in dataclasses.fields(EncodeSettings)]
+
+
+def cli_arguments(parser) -> None:
+    """Add one argument per option to an argparse parser (the options' off values stand for None)."""
+    groups: dict = {}
+    for name, default, opt in options():
+        target = parser
+        if opt.group:
+            if opt.group not in groups:
+                groups[opt.group] = parser.add_mutually_exclusive_group()
+            target = groups[opt.group]
+        kw: dict = {"default": default, "dest": name}
+        shown = "auto" if default is None and opt.off is not None else default
+        help_text = opt.help if default is None and opt.off is None else f"{opt.help} (default {shown})"
+        if opt.kind == "enum":
+            kw["choices"] = opt.resolved_choices()
+        elif opt.kind == "int":
+            kw["type"] = int
+        elif opt.kind in ("float", "percent"):
+            kw["type"] = float
+            if opt.kind == "percent":
+                kw["metavar"] = "PCT"
+        target.add_argument("--" + name.replace("_", "-"), help=help_text.replace("%", "%%"), **kw)

@@ -1,0 +1,182 @@
+"""Stage 2: the rest package - geometry image, skinning maps, centers, vertex map - exactly as the
+decoder will read it (closed loop: the encoder skins with the decoded values).
+
+1. multi-chart geometry image of the rest pose (`skingim.gim.generate_gim`) in the quantization
+   box of all frames; inside the container the positions are re-quantized to ``position_bits``
+   (the DT absorbs the extra error) and the seam strip is canonical;
+2. connectivity "original": every input vertex as a fixed combination of three texels
+   (`vertex_fit`); vertices whose best combination misses them by more than ``pin_above`` times
+   the correction threshold are pinned as exact seam texels and the image is built once more;
+3. texel weights: the vertex weights interpolated through each texel's exact correspondence
+   (triangle, barycentrics), the 4 largest kept and renormalized, coded as ISM / WSM maps and
+   decoded again;
+4. ORCS: centers of rotation per vertex sampled to the texels and stored like positions (16 bits),
+   or (``centers="recompute"``) recomputed by the decoder from the decoded rest mesh and weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skingim.animation import Animation
+from skingim.codec.faces import canonical_faces, encode_faces
+from skingim.codec.maps import encode_map
+from skingim.codec.mask import encode_mask
+from skingim.codec.seam import encode_seam
+from skingim.codec.settings import EncodeSettings, auto_width
+from skingim.codec.stages.skeleton import SkeletonStage
+from skingim.codec.stages.vertex_fit import original_vertex_map
+from skingim.codec.texture import encode_texture, requantize16, split_texels
+from skingim.codec.vertex_map import decode_vertex_map, encode_vertex_map
+from skingim.errors import SkingimError
+from skingim.gim import QMAX, dequantize, generate_gim, quantize
+from skingim.skinning.maps import decode_ism, decode_wsm, encode_skinning_maps
+from skingim.skinning.sparse import prune_weights
+from skingim.skinning.texel import TexelSkinner
+
+__all__ = ["Box", "RestStage", "quantization_box", "rest_stage"]
+
+ERROR_FRAMES = 8  # frames (with the rest) over which the geometry image pins badly resampled vertices
+FIT_FRAMES = 16  # frames the vertex map is fitted over
+
+
+@dataclass
+class Box:
+    """The quantization box of all frames (and the rest pose) and the error references."""
+
+    lo: np.ndarray
+    size: np.ndarray
+    diag: float  # bbox diagonal of all frames
+    tau: float | None  # correction threshold, absolute (None: no corrections)
+
+
+@dataclass
+class RestStage:
+    gi: object  # GeometryImage as the decoder rebuilds it
+    width: int
+    lin: np.ndarray  # (nv,) texel index of every reconstruction vertex
+    Fv: np.ndarray  # (nv,3) source vertices of each texel's triangle
+    bary: np.ndarray  # (nv,3) their barycentrics
+    skinner: TexelSkinner
+    members: dict  # rest member name -> bytes, in container order (absent members left out)
+    Mv: object | None  # (n, nv) decoded vertex map (connectivity "original")
+    original: dict | None  # the manifest's "original" section
+
+
+def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
+    """One box for positions and centers; the threshold is relative to the smallest frame diagonal,
+    so that every frame keeps within it in percent of its own diagonal."""
+    P = np.asarray(anim.P)
+    V = np.asarray(anim.rest_pose, dtype=np.float64)
+    lo = np.minimum(P.min(axis=(0, 1)), V.min(axis=0))
+    hi = np.maximum(P.max(axis=(0, 1)), V.max(axis=0))
+    diag = float(np.linalg.norm(P.max(axis=(0, 1)) - P.min(axis=(0, 1))))
+    frame_diag = float(np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1).min())
+    pct = s.threshold_pct
+    tau = None if pct is None else float(pct) / 100.0 * frame_diag
+    return Box(lo, np.where(hi - lo > 0, hi - lo, 1.0), diag, tau)
+
+
+def _rest_gim(V, F, width, box: Box, sample, position_bits, pin_vertices=None):
+    """The geometry image of the rest pose as the decoder sees it: (gi with positions re-quantized
+    to `position_bits` and a canonical strip, lin, tri, bary, X (nv,3) decoded rest positions)."""
+    # One chart scale for all charts: error-driven chart scales (`adapt`) lower the rest pose's
+    # error but raise the animation's.
+    gi = generate_gim(V, F, width, bbox=(box.lo, box.size), adapt=False, error_frames=sample,
+                      pin_vertices=pin_vertices)
+    L = (1 << int(position_bits)) - 1
+    Qb = np.rint(gi.Q.astype(np.float64) / QMAX * L).astype(np.int64)
+    gi.Q = np.where(gi.valid[..., None], requantize16(Qb, position_bits), 0).astype(np.uint16)
+    gi.strip = canonical_faces(gi.strip)
+    lin = gi.vertex_texels()
+    tri = gi.tri.ravel()[lin]
+    if np.any(tri < 0):
+        raise SkingimError("geometry image has valid texels without correspondence")
+    return gi, lin, tri, gi.bary.reshape(-1, 3)[lin], gi.positions().reshape(-1, 3)[lin]
+
+
+def _vertex_map(anim, s: EncodeSettings, box: Box, width, sample, rest):
+    """Connectivity "original": (rest gim tuple, faces bytes, vertex map bytes, Mv, original dict)."""
+    P = np.asarray(anim.P)
+    F = np.asarray(anim.F, dtype=np.int64)
+    V = np.asarray(anim.rest_pose, dtype=np.float64)
+    k, n = P.shape[:2]
+    fs = np.unique(np.linspace(0, k - 1, min(k, FIT_FRAMES)).round().astype(np.int64))
+    faces, face_encoding, order = encode_faces(F, n)
+
+    def fit(gi, tri, bary, X):
+        targets = np.stack([np.einsum("nc,nca->na", bary, P[f][F[tri]]) for f in fs])
+        return original_vertex_map(gi, V, F, X, gi.faces(), targets, P[fs].astype(np.float64))
+
+    ids, vb, err = fit(*rest[:1], *rest[2:])
+    pinned = 0
+    if box.tau is not None and s.pin_above is not None:
+        # Vertices the texels cannot follow become exact seam texels: a texel costs less than a
+        # correction in most frames.
+        bad = np.flatnonzero(err > float(s.pin_above) * box.tau)
+        if len(bad):
+            rest = _rest_gim(V, F, width, box, sample, s.position_bits, bad)
+            ids, vb, err = fit(*rest[:1], *rest[2:])
+            pinned = len(bad)
+    lin = rest[1]
+    vmap = encode_vertex_map(ids, vb, order, lin)
+    Mv = decode_vertex_map(vmap, n, lin, order)  # the matrix as the decoder rebuilds it
+    info = {"vertices": n, "faces": int(len(F)), "face_encoding": face_encoding,
+            "map_encoding": "sorted-texels-lzma", "pinned": int(pinned)}
+    return rest, faces, vmap, Mv, info
+
+
+def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
+    """Build the rest package and the texel skinner the stream stage skins with."""
+    F = np.asarray(anim.F, dtype=np.int64)
+    V = np.asarray(anim.rest_pose, dtype=np.float64)
+    n = anim.n_vertices
+    report(1, 4, "geometry image")
+    width = s.width or auto_width(n, s.connectivity)
+    k = anim.n_frames
+    sample = anim.P[np.unique(np.linspace(0, k - 1, min(ERROR_FRAMES, k)).astype(int))]
+    rest = _rest_gim(V, F, width, box, sample, s.position_bits)
+    members = {}
+    Mv = original = None
+    if s.connectivity == "original":
+        rest, members["faces"], members["vertex_map"], Mv, original = _vertex_map(
+            anim, s, box, width, sample, rest)
+    gi, lin, tri, bary, X = rest
+    Fv = F[tri]
+
+    report(2, 4, "skinning maps")
+    Wv = np.asarray(sk.skel.W, dtype=np.float64)
+    idx, w = prune_weights(np.einsum("nc,ncb->nb", bary, Wv[Fv]), 4)
+    if s.weight_threshold > 0:  # drop small influences (fewer distinct map values; the DT absorbs it)
+        keep = (w >= s.weight_threshold) | (np.arange(4) == 0)
+        w = np.where(keep, w, 0.0)
+        w /= w.sum(axis=1, keepdims=True)
+        idx = np.where(keep, idx, idx[:, :1])
+    ism, wsm = encode_skinning_maps((idx, w), sk.map_bits)
+    idx_d, w_d = decode_ism(ism, sk.map_bits), decode_wsm(wsm, sk.map_bits)
+    C = cor = None
+    if sk.skinning == "orcs":
+        from skingim.skinning.orcs import orcs_centers
+
+        report(3, 4, "centers of rotation")
+        if s.centers == "texture":
+            Qc = quantize(np.einsum("nc,nca->na", bary, orcs_centers(V, F, Wv)[Fv]), box.lo, box.size)
+            C = dequantize(Qc, box.lo, box.size)
+            cor = encode_texture(*split_texels(Qc, gi))
+        else:
+            C = orcs_centers(X, gi.faces(), (idx_d, w_d))
+    skinner = TexelSkinner(X, idx_d, w_d, sk.skel.n_bones, sk.skinning, C)
+
+    L = (1 << int(s.position_bits)) - 1
+    Qt = np.rint(gi.Q.reshape(-1, 3)[lin].astype(np.float64) / QMAX * L).astype(np.int64)
+    # the strip table only serves the reconstructed mesh (and centers recomputed over it)
+    keep_seam = s.connectivity == "gim" or (sk.skinning == "orcs" and s.centers == "recompute")
+    ordered = {"mask": encode_mask(gi.valid[: gi.chart_rows]),
+               "seam": encode_seam(gi.strip, gi.excluded_cells) if keep_seam else None,
+               "mcgim": encode_texture(*split_texels(Qt, gi)), "ism": encode_map(ism), "wsm": encode_map(wsm),
+               "cor": cor, **members}
+    report(4, 4, "static done")
+    return RestStage(gi, width, lin, Fv, bary, skinner, {k: v for k, v in ordered.items() if v is not None},
+                     Mv, original)

@@ -1,0 +1,176 @@
+"""Stage 3: the stream - poses, the differential-texture (DT) video and the corrections.
+
+Per frame f:
+
+* target texel positions t_f = sum_c bary_c P_f[F[tri, c]] (the exact correspondence);
+* skinned texels s_f from the *decoded* rest positions, weights, centers and poses;
+* DT_f = t_f - s_f; per-axis scale s = max |DT_f| over the valid texels (or a quantile with
+  clipping, ``scale_quantile``, or a fixed ``dt_scale``); image D = 0.5 + DT / (2 s) in [0, 1]
+  (the decoder inverts it as (D - 0.5) * 2 s); invalid texels are filled by push-pull
+  (`skingim.video.fill_invalid`) and the frames video coded;
+* closed-loop corrections: the encoder decodes its own video and corrects the texels (output
+  vertices with connectivity "original") whose error still exceeds the threshold tau
+  (`skingim.codec.corrections`), so the video can run at a coarse quality.
+
+``target_error`` also picks the video quality: five qualities across the codec's range are encoded
+with their corrections and the one with the fewest bytes wins. With ``dt="auto"`` and corrections,
+the stream without a DT video (a constant image; skinning plus corrections) is one more candidate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from skingim.animation import Animation, Skeleton
+from skingim.codec.corrections import FIX_STEP, encode_corrections
+from skingim.codec.poses import decode_poses, encode_poses
+from skingim.codec.settings import EncodeSettings
+from skingim.codec.stages.rest import Box, RestStage
+from skingim.video import CODECS, decode_video, encode_video, fill_invalid
+
+__all__ = ["StreamStage", "stream_stage"]
+
+SEARCH_POINTS = (0.3, 0.5, 0.7, 0.85, 1.0)  # target error: qualities tried, fractions of the codec's range
+
+
+@dataclass
+class StreamStage:
+    pose_bytes: bytes
+    pose_header: dict
+    scales: np.ndarray  # (k,3) float32 DT scales
+    fix_bytes: bytes | None
+    fix_info: dict | None  # the manifest's stream.dt_fix
+    quality: int | None
+    dt: bool
+    search: dict | None  # bytes of every candidate of the quality search
+    seconds: float
+
+
+class _Frames:
+    """Targets, skinned texels and residuals of every frame, over the decoded poses."""
+
+    def __init__(self, anim: Animation, rest: RestStage, Rd, Td, qd):
+        self.P, self.rest = np.asarray(anim.P), rest
+        self.R, self.T, self.q = Rd, Td, qd
+
+    def skinned(self, f: int) -> np.ndarray:
+        return self.rest.skinner(self.R[f], self.T[f], None if self.q is None else self.q[f])
+
+    def residual(self, f: int) -> np.ndarray:
+        target = np.einsum("nc,nca->na", self.rest.bary, self.P[f][self.rest.Fv].astype(np.float64))
+        return target - self.skinned(f)
+
+
+def _poses(skel: Skeleton, V: np.ndarray, bits: int):
+    """Poses with the weighted bone centers (rest) as translation origins, and their decoding."""
+    Wv = np.asarray(skel.W, dtype=np.float64)
+    mass = Wv.sum(axis=0)
+    bone_c = (Wv.T @ V) / np.where(mass > 0, mass, 1.0)[:, None]
+    pose_bytes, header = encode_poses(skel.R, skel.T, bits=bits, centers=bone_c)
+    return pose_bytes, header, decode_poses(pose_bytes, header)
+
+
+def _scales(fr: _Frames, s: EncodeSettings, box: Box, k: int, use_dt: bool) -> np.ndarray:
+    """(k,3) float32 per-frame DT scales (a tiny constant without the DT video)."""
+    eps = 1e-6 * box.diag + 1e-30
+    out = np.full((k, 3), eps, dtype="<f4")
+    for f in range(k if use_dt else 0):
+        a = np.abs(fr.residual(f))
+        if s.dt_scale is not None:
+            sc = np.full(3, float(s.dt_scale) / 100.0 * box.diag)
+        elif s.scale_quantile >= 1.0:
+            sc = a.max(axis=0)
+        else:
+            sc = np.quantile(a, s.scale_quantile, axis=0)
+        out[f] = np.maximum(sc, eps).astype("<f4")
+    return out
+
+
+def _dt_images(fr: _Frames, rest: RestStage, scales: np.ndarray, use_dt: bool, report):
+    """The DT video's frames (H,W,3) in [0,1]."""
+    gi, lin = rest.gi, rest.lin
+    H, W = gi.height, gi.width
+    k = len(scales)
+    for f in range(k):
+        if use_dt:
+            v = np.clip(0.5 + fr.residual(f) / (2.0 * scales[f].astype(np.float64)), 0.0, 1.0)
+        else:
+            v = np.full((len(lin), 3), 0.5)
+        img = np.full((H * W, 3), 0.5)
+        img[lin] = v
+        report(f + 1, k, "DT frames")
+        yield fill_invalid(img.reshape(H, W, 3), gi.valid)
+
+
+def _corrections(fr: _Frames, rest: RestStage, s: EncodeSettings, box: Box, scales, video_path) -> bytes:
+    """Closed-loop corrections: decode the video as the decoder will and correct the texels (the
+    output vertices with connectivity "original") whose error exceeds tau."""
+    k = len(scales)
+    step = box.tau * FIX_STEP
+    out = []
+    with open(video_path, "rb") as fh:
+        for f, img in enumerate(decode_video(fh, s.codec, (rest.gi.height, rest.gi.width))):
+            if f >= k:
+                break
+            dec = (img.reshape(-1, 3)[rest.lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
+            if rest.Mv is not None:
+                err = fr.P[f].astype(np.float64) - rest.Mv @ (fr.skinned(f) + dec)
+            else:
+                err = fr.residual(f) - dec
+            ids = np.flatnonzero(np.linalg.norm(err, axis=1) > box.tau)
+            out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
+    bound = rest.Mv.shape[0] if rest.Mv is not None else len(rest.lin)
+    return encode_corrections(out, k, bound)
+
+
+def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
+    """(DT video on, quality) pairs to encode; the one with the fewest bytes is kept."""
+    quality = s.default_quality()
+    qualities = [quality]
+    qr = CODECS[s.codec].quality_range
+    if s.target_error is not None and qr is not None:
+        qualities = sorted({int(round(qr[0] + (qr[1] - qr[0]) * t)) for t in SEARCH_POINTS})
+    cands = [(True, q) for q in qualities] if s.use_dt is not False else []
+    if s.use_dt is False or (s.use_dt == "auto" and box.tau is not None):
+        cands.append((False, quality))  # equal error only when corrections are on
+    return cands
+
+
+def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, rest: RestStage,
+                 video_path, report) -> StreamStage:
+    """Encode the stream; the chosen DT video is left in `video_path`."""
+    t0 = time.perf_counter()
+    k = anim.n_frames
+    fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
+    pose_bytes, header, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64), s.pose_bits)
+    fr = _Frames(anim, rest, Rd, Td, qd)
+
+    def encode(use_dt: bool, q):
+        scales = _scales(fr, s, box, k, use_dt)
+        with open(video_path, "w+b") as fh:
+            encode_video(_dt_images(fr, rest, scales, use_dt, report), s.codec, q, fps, out=fh)
+            nbytes = fh.seek(0, 2)
+        fix = _corrections(fr, rest, s, box, scales, video_path) if box.tau is not None else None
+        return nbytes, scales, fix
+
+    cands = _candidates(s, box)
+    search = None
+    if len(cands) > 1:
+        search, best = {}, None
+        for d, q in cands:
+            nb, _, fx = encode(d, q)
+            total = nb + (len(fx) if fx is not None else 0)
+            search[str(q) if d else "no_dt"] = total
+            if best is None or total < best[0]:
+                best = (total, d, q)
+        cands = [best[1:]]
+    use_dt, quality = cands[0]
+    _, scales, fix = encode(use_dt, quality)
+    fix_info = None if fix is None else {
+        "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
+        "domain": "vertex" if rest.Mv is not None else "texel", "prediction": "previous-frame"}
+    return StreamStage(pose_bytes, header, scales, fix, fix_info, quality, bool(use_dt), search,
+                       time.perf_counter() - t0)

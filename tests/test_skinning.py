@@ -355,9 +355,11 @@ def test_skeleton_dict_rejects_malformed():
     assert skeleton_from_dict(good).parents is None
     for bad in [
         {**good, "version": 99},
-        {**good, "format": "other"},
+        {**good, "schema": "other"},
         {**good, "R": good["R"][:-1]},
-        {**good, "weights": {**good["weights"], "cols": [7] * len(good["weights"]["cols"])}},
+        {**good, "weights": [[[7, 1.0]]] * 5},  # bone 7 of 3
+        {**good, "weights": [[[-1, 1.0]]] * 5},
+        {**good, "weights": good["weights"][:-1]},
         {k: v for k, v in good.items() if k != "T"},
     ]:
         with pytest.raises(FormatError):

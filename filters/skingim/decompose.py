@@ -44,6 +44,12 @@ import numpy as np
 from skingim.animation import Skeleton
 from skingim.errors import SkingimError
 from skingim.progress import Progress, null_progress
+from skingim.skinning.skeleton_io import (
+    read_skeleton_json,
+    skeleton_from_dict,
+    skeleton_to_dict,
+    write_skeleton_json,
+)
 
 __all__ = [
     "DecomposeParams",
@@ -749,106 +755,9 @@ def fit_transforms(frames, V: np.ndarray, W: np.ndarray, R0: np.ndarray, T0: np.
 
 
 # ----------------------------------------------------------------------------------------------
-# skeleton JSON (versioned)
-
-SCHEMA = "skingim.skeleton"
-VERSION = 1
-
-
-def skeleton_to_json_dict(skel: Skeleton, extra: dict | None = None) -> dict:
-    """A JSON-able dict of a Skeleton: weights sparse as [[bone, weight], ...] per vertex."""
-    W = np.asarray(skel.W)
-    rows = []
-    for i in range(W.shape[0]):
-        nz = np.flatnonzero(W[i])
-        rows.append([[int(j), float(W[i, j])] for j in nz])
-    b = W.shape[1]
-    out = {
-        "schema": SCHEMA,
-        "version": VERSION,
-        "n_vertices": int(W.shape[0]),
-        "n_bones": int(b),
-        "n_frames": int(skel.R.shape[0]),
-        "names": list(skel.names) or [f"bone{j}" for j in range(b)],
-        "parents": (np.full(b, -1) if skel.parents is None else np.asarray(skel.parents)).tolist(),
-        "R": np.asarray(skel.R).tolist(),
-        "T": np.asarray(skel.T).tolist(),
-        "weights": rows,
-    }
-    if extra:
-        out.update(extra)
-    return out
-
-
-def skeleton_from_json_dict(data: dict) -> Skeleton:
-    """Inverse of `skeleton_to_json_dict`; raises FormatError on a wrong schema or version."""
-    from skingim.errors import FormatError
-
-    if data.get("schema") != SCHEMA:
-        raise FormatError(f"not a skeleton file (schema {data.get('schema')!r}, expected {SCHEMA!r})")
-    if data.get("version") != VERSION:
-        raise FormatError(f"unsupported skeleton version {data.get('version')!r} (expected {VERSION})")
-    try:
-        n, b = int(data["n_vertices"]), int(data["n_bones"])
-        R = np.asarray(data["R"], dtype=np.float64)
-        T = np.asarray(data["T"], dtype=np.float64)
-        W = np.zeros((n, b))
-        if len(data["weights"]) != n:
-            raise FormatError(f"skeleton has {len(data['weights'])} weight rows, expected {n}")
-        for i, row in enumerate(data["weights"]):
-            for j, w in row:
-                W[i, int(j)] = float(w)
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        if isinstance(exc, FormatError):
-            raise
-        raise FormatError(f"malformed skeleton file: {exc}") from exc
-    if R.ndim != 4 or R.shape[1:] != (b, 3, 3) or T.shape != (R.shape[0], b, 3):
-        raise FormatError(
-            f"skeleton transforms have shapes {R.shape}, {T.shape}; expected (k,{b},3,3), (k,{b},3)"
-        )
-    return Skeleton(
-        R=R,
-        T=T,
-        W=W,
-        names=list(data.get("names", [])),
-        parents=np.asarray(data.get("parents", [-1] * b), dtype=np.int64),
-        rest=np.tile(np.eye(4), (b, 1, 1)),
-    )
-
-
-def write_skeleton_json(path, skel: Skeleton, extra: dict | None = None) -> None:
-    """Write a skeleton JSON atomically (temporary file in the same folder, then rename)."""
-    import json
-    import os
-    import tempfile
-
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".skeleton-", suffix=".json.tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(skeleton_to_json_dict(skel, extra), fh, separators=(",", ":"))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def read_skeleton_json(path) -> Skeleton:
-    """Read a skeleton JSON written by `write_skeleton_json`."""
-    import json
-
-    from skingim.errors import FormatError
-
-    try:
-        with open(path) as fh:
-            data = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise FormatError(f"{path}: not JSON ({exc})") from exc
-    except OSError as exc:
-        raise SkingimError(f"{path}: {exc.strerror}") from exc
-    return skeleton_from_json_dict(data)
+# skeleton JSON: one format, `skingim.skinning.skeleton_io` (names kept for existing imports)
+skeleton_to_json_dict = skeleton_to_dict
+skeleton_from_json_dict = skeleton_from_dict
 
 
 def params_dict(p: DecomposeParams) -> dict:

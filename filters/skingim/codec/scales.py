@@ -19,7 +19,6 @@ def encode_scales(scales: np.ndarray) -> bytes:
 
 def decode_scales(data: bytes, k: int) -> np.ndarray:
     """Inverse of `encode_scales`: (k,3) float64."""
-    sc = np.frombuffer(data, dtype="<f4")
-    if sc.size != 3 * k:
-        raise FormatError(f"dt_scales holds {sc.size} values, expected {3 * k}")
-    return sc.reshape(k, 3).astype(np.float64)
+    if len(data) != 12 * k:
+        raise FormatError(f"dt_scales holds {len(data)} bytes, expected {12 * k}")
+    return np.frombuffer(data, dtype="<f4").reshape(k, 3).astype(np.float64)

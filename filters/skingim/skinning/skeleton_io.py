@@ -15,7 +15,7 @@ from skingim.animation import Skeleton
 from skingim.errors import FormatError
 from skingim.skinning.quaternion import closest_rotation
 
-SKELETON_FORMAT = "skingim-skeleton"
+SKELETON_SCHEMA = "skingim.skeleton"
 SKELETON_VERSION = 1
 
 
@@ -184,81 +184,104 @@ def load_libigl_skeleton(
     return Skeleton(R=R, T=T, W=W, names=names, parents=bone_parents(BE), rest=rest)
 
 
-def skeleton_to_dict(skel: Skeleton, weight_threshold: float = 0.0) -> dict:
-    """JSON-ready dict of a skeleton (versioned; weights stored sparse, as COO triplets).
+def skeleton_to_dict(skel: Skeleton, extra: dict | None = None, weight_threshold: float = 0.0) -> dict:
+    """The skeleton JSON form (schema "skingim.skeleton", `SKELETON_VERSION`): counts, bone names,
+    parents (null without a hierarchy), R (k,b,3,3) and T (k,b,3) as nested lists, the weights
+    sparse as [[bone, weight], ...] per vertex, and the bones' rest transforms (b,4,4) under
+    "bone_rest" when known. `extra` entries (e.g. the decomposition's parameters and metrics) are
+    added at the top level; readers ignore them.
 
     Floats are Python floats, so `json.dumps` / `json.loads` round-trips them exactly.
 
     Parameters
     ----------
     skel : Skeleton
+    extra : informative entries to add
     weight_threshold : weights at or below it are not stored (default 0: only zeros dropped)
     """
     W = np.asarray(skel.W, dtype=np.float64)
+    n, b = W.shape
     rows, cols = np.nonzero(W > weight_threshold)
-    R = np.asarray(skel.R, dtype=np.float64)
-    T = np.asarray(skel.T, dtype=np.float64)
-    return {
-        "format": SKELETON_FORMAT,
+    bounds = np.searchsorted(rows, np.arange(n + 1))
+    bones, values = cols.tolist(), W[rows, cols].tolist()
+    weights = [[[bones[t], values[t]] for t in range(bounds[i], bounds[i + 1])] for i in range(n)]
+    out = {
+        "schema": SKELETON_SCHEMA,
         "version": SKELETON_VERSION,
-        "n_vertices": int(W.shape[0]),
-        "n_bones": int(W.shape[1]),
-        "n_frames": int(R.shape[0]),
-        "names": [str(x) for x in skel.names],
+        "n_vertices": int(n),
+        "n_bones": int(b),
+        "n_frames": int(np.shape(skel.R)[0]),
+        "names": [str(x) for x in skel.names] or [f"bone{j}" for j in range(b)],
         "parents": None if skel.parents is None else [int(x) for x in skel.parents],
-        "rest": None if skel.rest is None else np.asarray(skel.rest, np.float64).ravel().tolist(),
-        "R": R.ravel().tolist(),
-        "T": T.ravel().tolist(),
-        "weights": {"rows": rows.tolist(), "cols": cols.tolist(), "values": W[rows, cols].tolist()},
+        "R": np.asarray(skel.R, dtype=np.float64).tolist(),
+        "T": np.asarray(skel.T, dtype=np.float64).tolist(),
+        "weights": weights,
     }
+    if skel.rest is not None:
+        out["bone_rest"] = np.asarray(skel.rest, np.float64).tolist()
+    return {**out, **(extra or {})}
 
 
 def skeleton_from_dict(d: dict) -> Skeleton:
-    """Inverse of `skeleton_to_dict`; raises FormatError on a wrong format, version or shape."""
-    if not isinstance(d, dict) or d.get("format") != SKELETON_FORMAT:
-        raise FormatError(f"not a {SKELETON_FORMAT} dict")
+    """Inverse of `skeleton_to_dict`; raises FormatError on a wrong schema, version or shape."""
+    if not isinstance(d, dict) or d.get("schema") != SKELETON_SCHEMA:
+        got = d.get("schema") if isinstance(d, dict) else None
+        raise FormatError(f"not a skeleton file (schema {got!r}, expected {SKELETON_SCHEMA!r})")
     if d.get("version") != SKELETON_VERSION:
-        raise FormatError(f"skeleton dict version {d.get('version')!r}, this reader knows {SKELETON_VERSION}")
+        raise FormatError(f"unsupported skeleton version {d.get('version')!r} (expected {SKELETON_VERSION})")
     try:
-        n, b, k = int(d["n_vertices"]), int(d["n_bones"]), int(d["n_frames"])
-        R = np.asarray(d["R"], dtype=np.float64).reshape(k, b, 3, 3)
-        T = np.asarray(d["T"], dtype=np.float64).reshape(k, b, 3)
-        wd = d["weights"]
-        rows = np.asarray(wd["rows"], dtype=np.int64)
-        cols = np.asarray(wd["cols"], dtype=np.int64)
-        vals = np.asarray(wd["values"], dtype=np.float64)
-        if not (rows.shape == cols.shape == vals.shape) or rows.ndim != 1:
-            raise ValueError("weight rows, cols and values differ in length")
-        if rows.size and (rows.min() < 0 or rows.max() >= n or cols.min() < 0 or cols.max() >= b):
-            raise ValueError("weight index out of range")
+        n, b = int(d["n_vertices"]), int(d["n_bones"])
+        R = np.asarray(d["R"], dtype=np.float64).reshape(-1, b, 3, 3)
+        T = np.asarray(d["T"], dtype=np.float64).reshape(len(R), b, 3)
+        rows = d["weights"]
+        if len(rows) != n:
+            raise FormatError(f"skeleton has {len(rows)} weight rows, expected {n}")
+        counts = np.array([len(r) for r in rows], dtype=np.int64)
+        pairs = np.array([p for r in rows for p in r], dtype=np.float64).reshape(-1, 2)
+        bone = pairs[:, 0].astype(np.int64)
+        if bone.size and (bone.min() < 0 or bone.max() >= b or np.any(bone != pairs[:, 0])):
+            raise FormatError(f"skeleton weights refer to bones outside 0..{b - 1}")
         W = np.zeros((n, b))
-        W[rows, cols] = vals
+        W[np.repeat(np.arange(n), counts), bone] = pairs[:, 1]
         parents = None if d.get("parents") is None else np.asarray(d["parents"], np.int64).reshape(b)
-        rest = None if d.get("rest") is None else np.asarray(d["rest"], np.float64).reshape(b, 4, 4)
+        rest = (np.tile(np.eye(4), (b, 1, 1)) if d.get("bone_rest") is None
+                else np.asarray(d["bone_rest"], np.float64).reshape(b, 4, 4))
         names = [str(x) for x in d.get("names", [])]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FormatError(f"malformed skeleton dict: {exc}") from None
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise FormatError(f"malformed skeleton file: {exc}") from None
     return Skeleton(R=R, T=T, W=W, names=names, parents=parents, rest=rest)
 
 
+def write_skeleton_json(path, skel: Skeleton, extra: dict | None = None) -> None:
+    """Write a skeleton JSON atomically (temporary file in the same folder, then rename)."""
+    import json
+    import tempfile
+
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".skeleton-", suffix=".json.tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(skeleton_to_dict(skel, extra), fh, separators=(",", ":"))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
 
 def read_skeleton_json(path) -> Skeleton:
-    """Read a skeleton JSON: a `skeleton_to_dict` dict, or the file `skingim decompose -o` writes
-    (`skingim.decompose.write_skeleton_json`)."""
+    """Read a skeleton JSON written by `write_skeleton_json` (`skingim decompose -o`)."""
     import json
 
     try:
         with open(path) as fh:
-            d = json.load(fh)
+            data = json.load(fh)
     except json.JSONDecodeError as exc:
         raise FormatError(f"{path}: not JSON ({exc})") from None
     except OSError as exc:
         raise FormatError(f"{path}: {exc.strerror}") from None
     try:
-        if isinstance(d, dict) and d.get("format") == SKELETON_FORMAT:
-            return skeleton_from_dict(d)
-        from skingim.decompose import skeleton_from_json_dict
-
-        return skeleton_from_json_dict(d if isinstance(d, dict) else {})
+        return skeleton_from_dict(data)
     except FormatError as exc:
         raise FormatError(f"{path}: {exc}") from None

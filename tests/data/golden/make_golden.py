@@ -3,10 +3,15 @@
     .venv/bin/python tests/data/golden/make_golden.py          # rewrite the files
     .venv/bin/python tests/data/golden/make_golden.py --check  # re-encode and compare, exit 1 on a diff
 
-Cases: the first 12 frames of horse_gallop and the first 30 of elastic_cow (the shared datasets'
+Stream files: the first 12 frames of horse_gallop and the first 30 of elastic_cow (the shared datasets'
 anim.npz), each with the encoder defaults and with connectivity "gim". tests/test_golden.py
 re-encodes them and asserts the bytes are identical: a refactoring of the codec must not change
 its output. Rewrite the files only on a deliberate format or encoder change.
+
+Members (``--members``): members.json holds, for every member pair of `skingim.codec`, the bytes its
+encoder writes for a small closed-form input (`member_cases`); tests/test_codec_members.py checks
+that the encoder still writes them, that the decoder reads them back and that every truncation of
+them is refused with a FormatError.
 """
 
 from __future__ import annotations
@@ -43,14 +48,98 @@ def encode_case(datasets: Path, name: str, out: Path) -> None:
     encode_animation(load_case(datasets, name), out, **CASES[name][2])
 
 
+def member_cases() -> dict:
+    """name -> (encode() -> bytes, decode(bytes) -> value, expected value) of every member pair."""
+    import numpy as np
+    from skingim.codec import corrections, faces, maps, mask, poses, scales, seam, texture, vertex_map
+
+    valid = np.arange(35).reshape(5, 7) % 3 != 0
+    strip = np.array([[0, 1, 5], [1, 2, 6], [3, 4, 8]])
+    excluded = np.array([2, 9])
+    tv = np.ones((3, 4), bool)
+    tv[0, 0] = tv[2, 3] = False
+    img = np.where(tv[..., None], np.arange(36).reshape(3, 4, 3) * 7 % 23, 0)
+    seam_vals = np.array([[5, 6, 7], [5, 8, 9], [1, 0, 2], [4, 4, 4]])
+    ism = (np.arange(18).reshape(6, 3) * 5 % 11).astype(np.uint8)
+    sc = (np.arange(9).reshape(3, 3) / 8 + 0.125).astype("<f4")
+    fixes = [(np.array([1, 4]), np.array([[1, -2, 0], [3, 0, -1]])), (np.array([4]), np.array([[2, 0, -1]])),
+             (np.zeros(0, np.int64), np.zeros((0, 3), np.int64))]
+    octa = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    degenerate = np.array([[0, 1, 2], [0, 0, 1], [1, 2, 3]])  # Draco drops [0, 0, 1]: canon-lzma
+    lin = np.array([0, 2, 3, 5, 8])
+    ids = np.array([[0, 1, 2], [4, 3, 3], [1, 1, 1], [2, 4, 0]])
+    bary = np.array([[0.5, 0.25, 0.25], [0.75, 0.25, 0.0], [1.0, 0.0, 0.0], [-0.125, 0.5, 0.625]])
+    order = np.array([2, 0, 3, 1])
+    ang = np.array([[0.0, 0.5], [0.1, 0.4], [0.2, 0.3]])
+    c, s_ = np.cos(ang), np.sin(ang)
+    R = np.zeros((3, 2, 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s_, s_, c, 1.0
+    T = np.stack([ang, -ang, ang * 2], axis=-1)
+    pose_bytes, pose_header = poses.encode_poses(R, T, bits=12, centers=np.array([[0.5, 0, 0], [0, 1, 0]]))
+
+    def pose_close(decoded):
+        pairs = zip(decoded[:2], (R, T), (2e-3, 1e-3), strict=True)
+        return [float(np.abs(a - b).max()) < tol for a, b, tol in pairs]
+
+    def fix_frames(data):
+        return [(i.tolist(), v.tolist()) for i, v in corrections.Corrections(data, 3, 6, 0.5, True).frames()]
+
+    def vmap(data):
+        return vertex_map.decode_vertex_map(data, 4, lin, order).toarray().round(4).tolist()
+
+    def want_vmap():
+        M = np.zeros((4, 5))
+        q = np.clip(np.rint(bary * 16), -8, 247) / 16  # 1/16 steps; the first takes the rest
+        q[:, 0] = 1 - q[:, 1:].sum(axis=1)
+        for r in range(4):
+            for t in range(3):
+                M[r, ids[r, t]] += q[r, t]
+        return M.round(4).tolist()
+
+    return {
+        "mask": (lambda: mask.encode_mask(valid), lambda d: mask.decode_mask(d, 5, 7).tolist(),
+                 valid.tolist()),
+        "seam": (lambda: seam.encode_seam(strip, excluded),
+                 lambda d: [a.tolist() for a in seam.decode_seam(d, 3, 2, np.ones(20, bool))],
+                 [strip.tolist(), excluded.tolist()]),
+        "texture": (lambda: texture.encode_texture(img, tv, seam_vals),
+                    lambda d: [a.tolist() for a in texture.decode_texture(d, tv, 4, 3)],
+                    [img.tolist(), seam_vals.tolist()]),
+        "maps": (lambda: maps.encode_map(ism), lambda d: maps.decode_map(d, 8, 6, 3, "ism").tolist(),
+                 ism.tolist()),
+        "scales": (lambda: scales.encode_scales(sc), lambda d: scales.decode_scales(d, 3).tolist(),
+                   sc.tolist()),
+        "corrections": (lambda: corrections.encode_corrections(fixes, 3, 6), fix_frames,
+                        [(i.tolist(), (v * 0.5).tolist()) for i, v in fixes]),
+        "faces": (lambda: faces.encode_faces(octa, 6)[0],
+                  lambda d: faces.decode_faces(d, "draco-index", 6, 8)[0].tolist(),
+                  faces.canonical_faces(octa).tolist()),
+        "faces_canon": (lambda: faces.encode_faces(degenerate, 4)[0],
+                        lambda d: faces.decode_faces(d, "canon-lzma", 4, 3)[0].tolist(),
+                        faces.canonical_faces(degenerate).tolist()),
+        "vertex_map": (lambda: vertex_map.encode_vertex_map(ids, bary, order, lin), vmap, want_vmap()),
+        # 12 bits: quaternion components within 1/4094, translations within span/8190 (the bounds of
+        # skingim.codec.poses)
+        "poses": (lambda: pose_bytes, lambda d: pose_close(poses.decode_poses(d, pose_header)), [True, True]),
+    }
+
+
 def main(argv=None) -> int:
     sys.path.insert(0, str(HERE.parents[2] / "filters"))
     from skingim.datasets import datasets_dir
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare instead of rewriting")
+    ap.add_argument("--members", action="store_true", help="rewrite members.json (the member pairs)")
     ap.add_argument("cases", nargs="*", default=list(CASES))
     args = ap.parse_args(argv)
+    if args.members:
+        import json
+
+        hexes = {name: enc().hex() for name, (enc, _, _) in member_cases().items()}
+        (HERE / "members.json").write_text(json.dumps(hexes, indent=1) + "\n")
+        sys.stdout.write(f"members.json: {len(hexes)} members\n")
+        return 0
     bad = 0
     for name in args.cases:
         golden = HERE / f"{name}.sgim"

@@ -1,0 +1,184 @@
+"""The package's own structure, read from its source with `ast` (nothing is imported):
+
+* no import cycle between skingim modules, counting imports inside functions too;
+* no module imports another module's underscore names (private modules only from their package);
+* the encoder and the decoder's constructor fit on one screen; no function reads ``locals()``;
+* every encoder option is declared once: `skingim encode --help`, the encode filter's parameters
+  and `EncodeSettings` list the same options with the same defaults.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO_ROOT
+
+PKG = REPO_ROOT / "filters" / "skingim"
+MAX_LINES = 60
+
+# Found in files other work owns at the time of writing (io/**: to be fixed there); the test fails
+# on any violation not listed here, and on a listed one that has gone (so the list only shrinks).
+KNOWN_CYCLES = {frozenset({"skingim.io", "skingim.io.gltf", "skingim.io.md2"})}
+KNOWN_PRIVATE = {("skingim.io.ply", "skingim.io.obj", "_fan")}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PKG.rglob("*.py")):
+        parts = list(path.relative_to(PKG.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path):
+    """(target module, imported name or None) of every skingim import in a module."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] == "skingim":
+                    yield a.name, None
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            if base.split(".")[0] != "skingim":
+                continue
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                yield (sub, None) if sub in MODULES else (base, a.name)
+
+
+GRAPH = {name: {t for t, _ in _imports(name, path) if t in MODULES and t != name}
+         for name, path in MODULES.items()}
+
+
+def _cycles() -> set[frozenset]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), set()
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in GRAPH[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.add(frozenset(comp))
+
+    for v in sorted(GRAPH):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_graph_sees_function_level_imports():
+    assert "skingim.codec.encoder" in GRAPH["skingim.encoder"]
+    assert "skingim.skinning.orcs" in GRAPH["skingim.codec.decoder"]  # imported inside a method
+
+
+def test_no_import_cycle():
+    assert _cycles() == KNOWN_CYCLES
+
+
+def test_no_module_imports_private_names():
+    found = set()
+    for name, path in MODULES.items():
+        for target, what in _imports(name, path):
+            private_module = any(p.startswith("_") and not p.startswith("__") for p in target.split("."))
+            if private_module and not name.startswith(target.rpartition(".")[0] + "."):
+                found.add((name, target, None))
+            if what and what.startswith("_") and not what.startswith("__"):
+                found.add((name, target, what))
+    assert found == KNOWN_PRIVATE
+
+
+def _function(path: Path, qualname: str) -> ast.FunctionDef:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        for child in getattr(node, "body", []):
+            if isinstance(child, ast.FunctionDef):
+                child.qual = f"{node.name}.{child.name}" if isinstance(node, ast.ClassDef) else child.name
+                if child.qual == qualname:
+                    return child
+    raise AssertionError(f"{qualname} not found in {path}")
+
+
+@pytest.mark.parametrize("module, qualname", [("codec/encoder.py", "encode_animation"),
+                                              ("codec/decoder.py", "Decoder.__init__")])
+def test_encoder_and_decoder_fit_on_one_screen(module, qualname):
+    f = _function(PKG / module, qualname)
+    assert f.end_lineno - f.lineno + 1 <= MAX_LINES
+
+
+def test_no_function_reads_locals():
+    for path in MODULES.values():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+                assert node.func.id not in ("locals", "vars") or node.args, f"{path}: {node.func.id}()"
+
+
+def test_every_encoder_option_is_declared_once():
+    import argparse
+
+    from skingim import filters
+    from skingim.cli import build_parser
+    from skingim.codec.settings import EncodeSettings, auto_width
+
+    defaults = {f.name: f.default for f in dataclasses.fields(EncodeSettings)}
+    opts = {f.name: f.metadata["option"] for f in dataclasses.fields(EncodeSettings)}
+    # the command line
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    encode = sub.choices["encode"]
+    cli = {a.dest: a.default for a in encode._actions if a.option_strings and a.dest != "help"}
+    assert set(cli) - set(defaults) == {"output", "json", "progress"}
+    assert {k: cli[k] for k in defaults} == defaults
+    text = encode.format_help()
+    for name in defaults:
+        assert "--" + name.replace("_", "-") in text, name
+    # the MeshLab / pymeshlab filter
+    spec = filters.filter_spec("apply_skingim_encode")
+    params = {p.name: p for p in spec.params}
+    assert set(params) - set(defaults) == {"output_path", "fps"}
+    ctx = filters.Context((filters.LayerInfo(0, "m", True, True, 2904, 5804, 1.0),))
+    for name, default in defaults.items():
+        p, opt = params[name], opts[name]
+        value = p.resolved_default(ctx)
+        if p.type == "enum":
+            value = p.resolved_choices()[value]
+        elif default is None:
+            assert value == (auto_width(2904, "original") if name == "width" else "" if opt.kind == "file"
+                             else opt.off), name
+            continue
+        assert value == default, name
+        assert EncodeSettings.from_options(**{name: value}) == EncodeSettings(), name
+
+
+def test_the_datasets_path_has_one_home():
+    """tests/, the codec and the golden script ask `skingim.datasets` where the shared data is."""
+    needle = "shared" + '" / "datasets'
+    for path in [*PKG.rglob("*.py"), *(REPO_ROOT / "tests").rglob("*.py")]:
+        if path.name != "datasets.py":
+            assert needle not in path.read_text(encoding="utf-8"), path

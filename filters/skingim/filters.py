@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from skingim.codec.settings import range_text
 from skingim.errors import SkingimError
 from skingim.progress import Progress, null_progress
 
@@ -125,11 +126,7 @@ class Param:
         return self.default(ctx) if callable(self.default) else self.default
 
     def range_text(self) -> str:
-        if self.min is None and self.max is None:
-            return ""
-        lo = "-inf" if self.min is None else f"{self.min:g}"
-        hi = "inf" if self.max is None else f"{self.max:g}"
-        return f"[{lo}, {hi}]"
+        return "" if self.min is None and self.max is None else range_text(self.min, self.max)
 
     def validate(self, value: Any) -> Any:
         """Check a value given by the user; returns it normalized, raises SkingimError."""

@@ -28,8 +28,8 @@ import numpy as np
 from skingim.errors import SkingimError
 from skingim.video import CODECS, DEFAULT_CODEC
 
-__all__ = ["EncodeSettings", "Option", "auto_width", "options", "DEFAULT_QUALITY", "REFERENCE_VERTICES",
-           "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
+__all__ = ["EncodeSettings", "Option", "auto_width", "options", "cli_arguments", "range_text",
+           "DEFAULT_QUALITY", "REFERENCE_VERTICES", "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
 
 # The automatic width scales with the square root of the vertex count from one reference: the
 # paper's horse (horse_gallop, 8431 vertices), for which W = 128 was measured the cheapest at the
@@ -50,6 +50,11 @@ def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
     w = REFERENCE_WIDTH * np.sqrt(max(int(n_vertices), 1) / REFERENCE_VERTICES)
     w *= 0.5 if connectivity == "original" else 1.0
     return int(min(512, max(64, 16 * np.ceil(w / 16.0))))
+
+
+def range_text(lo: float | None, hi: float | None) -> str:
+    """An inclusive range as "[lo, hi]" (-inf / inf where unbounded)."""
+    return f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
 
 
 @dataclass(frozen=True)
@@ -78,9 +83,7 @@ class Option:
         return tuple(self.choices() if callable(self.choices) else self.choices)
 
     def range_text(self) -> str:
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
-        return f"[{lo}, {hi}]"
+        return range_text(self.lo, self.hi)
 
 
 def _opt(default, label: str, help: str, kind: str, lo=None, hi=None, **kw):

@@ -56,6 +56,7 @@ def test_progress_flag_forces_the_bar(small, tmp_path):
     (["--quality", "99"], "quality: 99 is out of range [0, 63]"),
     (["--codec", "ffv1", "--quality", "40"], "codec 'ffv1': quality 40 outside 8..16"),
     (["--map-bits", "12"], "map bits must be 8 or 16, got 12"),
+    (["--skeleton", "nope.json"], "nope.json: no such skeleton file"),
 ])
 def test_bad_options_give_one_line_and_no_output(options, message, tmp_path):
     """Checked before the input is even read (missing.npz does not exist)."""

@@ -59,7 +59,8 @@ class Corrections:
     """
 
     def __init__(self, data: bytes, k: int, nv: int, step: float, temporal: bool = False):
-        raw = unpack(data, "DT corrections")
+        # at most every id of every frame corrected: k counts and 4 values per correction
+        raw = unpack(data, "DT corrections", max_size=4 * (k + 4 * k * nv))
         if len(raw) % 4:
             raise FormatError("DT corrections have a bad size")
         self.raw = np.frombuffer(raw, dtype=np.uint8)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -197,6 +198,8 @@ class EncodeSettings:
             raise SkingimError("give either a quality or a target error, not both")
         if self.target_error is not None and not self.target_error > 0:
             raise SkingimError(f"target error must be positive, got {self.target_error}")
+        if isinstance(self.skeleton, str | os.PathLike) and not os.path.isfile(self.skeleton):
+            raise SkingimError(f"{self.skeleton}: no such skeleton file")
         if self.map_bits not in (None, 8, 16):
             raise SkingimError(f"map bits must be 8 or 16, got {self.map_bits}")
         return self

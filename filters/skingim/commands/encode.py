@@ -6,8 +6,6 @@ only the input, the output and the reporting flags.
 
 from __future__ import annotations
 
-import sys
-
 
 def register(sub) -> None:
     from skingim.codec.settings import cli_arguments
@@ -36,8 +34,7 @@ def run(args) -> dict:
     settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
     settings.validate()  # before loading the input: a bad option costs nothing
     anim = load_animation(args.path)
-    show = sys.stderr.isatty() if args.progress is None else args.progress
-    bar = TqdmProgress("encode") if show else null_progress
+    bar = null_progress if args.progress is False else TqdmProgress("encode", force=bool(args.progress))
     try:
         out = encode_animation(anim, args.output, settings, progress=bar)
     finally:

@@ -170,6 +170,10 @@ class EncodeSettings:
     def __post_init__(self):
         if isinstance(self.dt, bool):  # the Python API also takes dt=True / False
             object.__setattr__(self, "dt", "on" if self.dt else "off")
+        for f in dataclasses.fields(self):  # None for an option that is never off: its default
+            if getattr(self, f.name) is None and f.default is not None:
+                if f.metadata["option"].off is None:
+                    object.__setattr__(self, f.name, f.default)
 
     # ---------------------------------------------------------------------------------------------
     @classmethod
@@ -234,10 +238,10 @@ def _check(name: str, value, opt: Option) -> None:
         return
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise SkingimError(f"{flag}: {value!r} is not a number")
-    if opt.kind == "int" and int(value) != value:
-        raise SkingimError(f"{flag}: {value!r} is not an integer")
     if not math.isfinite(float(value)):
         raise SkingimError(f"{flag}: {value} is not a finite number")
+    if opt.kind == "int" and int(value) != value:
+        raise SkingimError(f"{flag}: {value!r} is not an integer")
     if (opt.lo is not None and value < opt.lo) or (opt.hi is not None and value > opt.hi):
         raise SkingimError(f"{flag}: {value:g} is out of range {opt.range_text()}")
 

@@ -137,6 +137,18 @@ def blend_quaternions(S: sp.csr_matrix, dominant: np.ndarray, Q0: np.ndarray, Qe
     return out[..., :4], out[..., 4:]
 
 
+def skin_dense(V, W, R, T, method: str, C=None) -> np.ndarray:
+    """`skin` over dense weights W (n,b), after checking the shapes (lbs, dqs, orcs)."""
+    V, W = check_vw(V, W)
+    R, T = check_rt(R, T, W.shape[1])
+    if C is not None:
+        C = np.asarray(C, dtype=np.float64)
+        if C.shape != V.shape:
+            raise SkingimError(f"C must be (n,3) = {V.shape}, got shape {C.shape}")
+    S, dominant = influence_matrix(W)
+    return skin(V, S, dominant, R, T, method, C)
+
+
 def skin(V, S, dominant, R, T, method: str, C=None) -> np.ndarray:
     """Shared engine of lbs, dqs, orcs and skin_sparse: (k,n,3).
 

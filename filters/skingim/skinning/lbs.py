@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skingim.skinning._common import check_rt, check_vw, influence_matrix, skin
+from skingim.skinning._common import skin_dense
 
 
 def lbs(V: np.ndarray, W: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -24,7 +24,4 @@ def lbs(V: np.ndarray, W: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarra
     -------
     P : (k,n,3) float64 skinned positions
     """
-    V, W = check_vw(V, W)
-    R, T = check_rt(R, T, W.shape[1])
-    S, dominant = influence_matrix(W)
-    return skin(V, S, dominant, R, T, "lbs")
+    return skin_dense(V, W, R, T, "lbs")

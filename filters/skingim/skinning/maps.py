@@ -91,6 +91,18 @@ def encode_ism(idx: np.ndarray, bits: int = 8) -> np.ndarray:
     return ((packed[:, None] >> shifts) & mask).astype(_DTYPES[bits])
 
 
+def _map_and_bits(m, bits: int | None, what: str) -> tuple[np.ndarray, int]:
+    """A decoded map's array and its bit depth (from the dtype when not given), checked."""
+    m = np.asarray(m)
+    if bits is None:
+        bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(m.dtype)
+        if bits is None:
+            raise SkingimError(f"{what} dtype must be uint8 or uint16, got {m.dtype}")
+    if m.shape[-1:] != (3,):
+        raise SkingimError(f"{what} must have 3 channels, got shape {m.shape}")
+    return m, _check_bits(bits)
+
+
 def decode_ism(ism: np.ndarray, bits: int | None = None) -> np.ndarray:
     """Unpack an index skinning map.
 
@@ -103,14 +115,7 @@ def decode_ism(ism: np.ndarray, bits: int | None = None) -> np.ndarray:
     -------
     idx : (...,4) int64 bone indices
     """
-    ism = np.asarray(ism)
-    if bits is None:
-        bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(ism.dtype)
-        if bits is None:
-            raise SkingimError(f"ISM dtype must be uint8 or uint16, got {ism.dtype}")
-    bits = _check_bits(bits)
-    if ism.shape[-1:] != (3,):
-        raise SkingimError(f"ISM must have 3 channels, got shape {ism.shape}")
+    ism, bits = _map_and_bits(ism, bits, "ISM")
     if ism.size and (ism.min() < 0 or ism.max() >= (1 << bits)):
         raise SkingimError(f"ISM values exceed {bits} bits")
     u = ism.astype(np.uint64)
@@ -168,14 +173,7 @@ def decode_wsm(wsm: np.ndarray, bits: int | None = None) -> np.ndarray:
     -------
     w : (...,4) float64, w[...,0] = 1 - sum of the others (rows sum to one)
     """
-    wsm = np.asarray(wsm)
-    if bits is None:
-        bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(wsm.dtype)
-        if bits is None:
-            raise SkingimError(f"WSM dtype must be uint8 or uint16, got {wsm.dtype}")
-    bits = _check_bits(bits)
-    if wsm.shape[-1:] != (3,):
-        raise SkingimError(f"WSM must have 3 channels, got shape {wsm.shape}")
+    wsm, bits = _map_and_bits(wsm, bits, "WSM")
     L = (1 << bits) - 1
     rest = wsm.astype(np.float64) / (L * _RANKS)
     first = 1.0 - rest.sum(axis=-1, keepdims=True)

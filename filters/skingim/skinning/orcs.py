@@ -7,7 +7,7 @@ import scipy.sparse as sp
 
 from skingim.errors import SkingimError
 from skingim.progress import Progress
-from skingim.skinning._common import check_rt, check_vw, influence_matrix, skin
+from skingim.skinning._common import check_vw, skin_dense
 from skingim.skinning.sparse import sparse_to_dense
 
 # Elements of one similarity block (vertices x triangles) evaluated at once.
@@ -131,10 +131,4 @@ def orcs(V: np.ndarray, W: np.ndarray, R: np.ndarray, T: np.ndarray, C: np.ndarr
     -------
     P : (k,n,3) float64 skinned positions
     """
-    V, W = check_vw(V, W)
-    R, T = check_rt(R, T, W.shape[1])
-    C = np.asarray(C, dtype=np.float64)
-    if C.shape != V.shape:
-        raise SkingimError(f"C must be (n,3) = {V.shape}, got shape {C.shape}")
-    S, dominant = influence_matrix(W)
-    return skin(V, S, dominant, R, T, "orcs", C)
+    return skin_dense(V, W, R, T, "orcs", np.asarray(C, dtype=np.float64))

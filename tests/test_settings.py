@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-
 from skingim.codec.settings import REFERENCE_VERTICES, REFERENCE_WIDTH, EncodeSettings, auto_width, options
 from skingim.errors import SkingimError
 

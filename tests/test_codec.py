@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
-from skingim.connectivity import canonical_faces
-from skingim.decoder import Decoder
-from skingim.encoder import encode_animation
+from skingim.codec.decoder import Decoder
+from skingim.codec.encoder import encode_animation
+from skingim.codec.faces import canonical_faces
+from skingim.codec.poses import decode_poses, encode_poses
 from skingim.errors import FormatError
 from skingim.io import load_animation
 from skingim.metrics import HausdorffEvaluator
-from skingim.poses import decode_poses, encode_poses
 from skingim.skinning.quaternion import quat_to_matrix
 from skingim.topology import mesh_topology
 

@@ -5,13 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skingim.connectivity import (
-    canonical_faces,
-    decode_faces,
-    decode_vertex_map,
-    encode_faces,
-    encode_vertex_map,
-)
+from skingim.codec.faces import canonical_faces, decode_faces, encode_faces
+from skingim.codec.vertex_map import decode_vertex_map, encode_vertex_map
 from skingim.errors import FormatError
 from skingim.io import load_animation
 

@@ -1,4 +1,5 @@
-"""Skinning kernels (LBS, DQS, ORCS), quaternion utilities, skeleton importers and skinning maps.
+"""Skinning kernels (LBS, DQS, ORCS), the texel skinner, quaternion utilities, skeleton importers and
+the skeleton JSON format, and skinning maps.
 
 All kernels are pure functions over arrays: V (n,3) rest positions, W (n,b) dense weights or
 idx, w (n,4) sparse influences, R (k,b,3,3) and T (k,b,3) per-frame bone transforms.
@@ -29,12 +30,15 @@ from skingim.skinning.skeleton_io import (
     affine_rows_to_rt,
     load_libigl_skeleton,
     read_dmat,
+    read_skeleton_json,
     read_tgf,
     read_tmat,
     skeleton_from_dict,
     skeleton_to_dict,
+    write_skeleton_json,
 )
 from skingim.skinning.sparse import prune_weights, skin_sparse, sparse_to_dense
+from skingim.skinning.texel import TexelSkinner
 
 __all__ = [
     "lbs",
@@ -65,4 +69,7 @@ __all__ = [
     "load_libigl_skeleton",
     "skeleton_to_dict",
     "skeleton_from_dict",
+    "read_skeleton_json",
+    "write_skeleton_json",
+    "TexelSkinner",
 ]

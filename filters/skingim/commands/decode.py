@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+import re
 from pathlib import Path
 
 from skingim.errors import SkingimError
@@ -29,40 +29,34 @@ def parse_frames(spec: str | None, k: int) -> tuple[int, int]:
 
 def register(sub) -> None:
     p = sub.add_parser("decode", help="decode a .sgim stream into mesh frames",
-                       description="Reconstruct frames from a .sgim file alone (Algorithm 1).")
+                       description="Reconstruct frames from a .sgim file alone (Algorithm 1). A folder "
+                       "output must be new, empty, or hold only frames of an earlier decode.")
+    # "--frames -3:" is a value, not an option (argparse only knows plain negative numbers)
+    p._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?\d*:-?\d*$")
     p.add_argument("input", help=".sgim file")
     p.add_argument("-o", "--output", required=True, help="output: folder (ply/obj) or .npz file")
     p.add_argument("--format", choices=["ply", "obj", "npz"], default=None,
                    help="output format (default: npz if OUT ends in .npz, else ply)")
-    p.add_argument("--frames", default=None, help="frame range A:B (default all)")
+    p.add_argument("--frames", default=None, help="frame range A:B (default all; -3: the last three)")
     p.add_argument("--no-dt", action="store_true", help="skinning only")
+    p.add_argument("--force", action="store_true", help="replace an existing .npz output file")
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.set_defaults(func=run)
 
 
 def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
-    """Write frames one by one into a temporary sibling folder, renamed to `out` when complete."""
-    import shutil
-    import tempfile
-
+    """Stream frames into `out` through `outputs.FrameFolder` (nothing in `out` changes on failure)."""
     from skingim.io.obj import format_obj
     from skingim.io.ply import format_ply
+    from skingim.outputs import FrameFolder
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     count = 0
-    try:
-        width = max(4, len(str(n_frames - 1)))
+    width = max(4, len(str(n_frames - 1)))
+    with FrameFolder(out) as folder:
         for k, V in enumerate(frames):
             data = format_obj(V, faces, 9) if fmt == "obj" else format_ply(V, faces)
-            (tmp / f"frame_{k:0{width}d}.{fmt}").write_bytes(data)
+            folder.write(f"frame_{k:0{width}d}.{fmt}", data)
             count += 1
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return count
 
 
@@ -73,10 +67,15 @@ def run(args) -> dict:
 
     from skingim.animation import Animation
     from skingim.decoder import Decoder
-    from skingim.io import save_animation
+    from skingim.io import write_npz
+    from skingim.outputs import atomic_file, claim_file, claim_frame_folder, install_signal_handlers
 
+    install_signal_handlers()
     fmt = args.format or ("npz" if str(args.output).endswith(".npz") else "ply")
-    out = Path(args.output)
+    if fmt == "npz":
+        out = claim_file(args.output, inputs=[args.input], force=args.force)
+    else:
+        out = claim_frame_folder(args.output, inputs=[args.input])
     with Decoder(args.input) as d:
         start, stop = parse_frames(args.frames, d.n_frames)
         t0 = time.perf_counter()
@@ -84,7 +83,8 @@ def run(args) -> dict:
         if fmt == "npz":  # one array: frames are gathered (float32, as the npz schema)
             P = np.stack([f.astype(np.float32) for f in frames])
             anim = Animation(P=P, F=d.faces, fps=d.fps, name=str(args.input))
-            out = save_animation(anim, out, fmt)
+            with atomic_file(out) as fh:
+                write_npz(anim, fh)
             count = len(P)
         else:  # frame files are streamed: memory does not grow with the frame count
             count = _write_folder(frames, d.faces, out, fmt, stop - start)

@@ -8,11 +8,8 @@ Every reader ends in `validate_frames`, which raises `SkingimError` naming the f
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
 import tarfile
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -377,8 +374,12 @@ def save_animation(anim: Animation, path, format: str | None = None, *, precisio
     Returns
     -------
     The written path. Output goes to a temporary sibling first and is renamed when complete, so a
-    failure leaves no partial output (an existing target is replaced).
+    failure leaves no partial output. An existing file target is replaced; an existing folder target
+    is accepted only when empty or holding nothing but frame files (`skingim.outputs`), so a folder
+    of other files is never emptied.
     """
+    from skingim.outputs import FrameFolder, atomic_file, claim_frame_folder
+
     path = Path(path)
     fmt = (format or "").lower().lstrip(".")
     suffix = path.suffix.lower()
@@ -386,34 +387,35 @@ def save_animation(anim: Animation, path, format: str | None = None, *, precisio
         fmt = {".npz": "npz", ".ply": "ply"}.get(suffix, "obj")
     if fmt not in ("obj", "ply", "npz"):
         raise SkingimError(f"unknown output format {format!r} (expected obj, ply or npz)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "npz":
-        return _atomic_file(path, lambda fh: _write_npz(anim, fh))
-    if suffix in (".obj", ".ply") and anim.n_frames > 1:
+    if suffix in (".obj", ".ply") and fmt != "npz" and anim.n_frames > 1:
         raise SkingimError(f"{path}: a {anim.n_frames}-frame animation goes to a folder (or .npz), "
                            f"not one {suffix} file")
-    if suffix in (".obj", ".ply"):
-        data = format_obj(anim.P[0], anim.F, precision) if fmt == "obj" else format_ply(anim.P[0], anim.F)
-        return _atomic_file(path, lambda fh: fh.write(data))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
+    if fmt == "npz" or suffix in (".obj", ".ply"):
+        if path.is_dir():
+            raise SkingimError(f"{path}: is a folder; give a file name")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(path) as fh:
+            if fmt == "npz":
+                write_npz(anim, fh)
+            else:
+                fh.write(format_obj(anim.P[0], anim.F, precision) if fmt == "obj"
+                         else format_ply(anim.P[0], anim.F))
+        return path
+    claim_frame_folder(path)
+    with FrameFolder(path) as folder:
         width = max(4, len(str(anim.n_frames - 1)))
         for k in range(anim.n_frames):
-            target = tmp / f"frame_{k:0{width}d}.{fmt}"
             data = format_obj(anim.P[k], anim.F, precision) if fmt == "obj" else format_ply(anim.P[k], anim.F)
-            target.write_bytes(data)
+            folder.write(f"frame_{k:0{width}d}.{fmt}", data)
         if anim.rest is not None:
             data = format_obj(anim.rest, anim.F, precision) if fmt == "obj" else format_ply(anim.rest, anim.F)
             # Outside the frame folder naming: the reader takes a 'rest' stem as the rest mesh.
-            (tmp / f"rest.{fmt}").write_bytes(data)
-        _replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            folder.write(f"rest.{fmt}", data)
     return path
 
 
-def _write_npz(anim: Animation, fh) -> None:
+def write_npz(anim: Animation, fh) -> None:
+    """Write `anim` to the open binary file `fh` in the shared npz schema."""
     arrays = {
         "vertices": np.asarray(anim.P, dtype=np.float32),
         "faces": np.asarray(anim.F, dtype=np.int32),
@@ -430,26 +432,3 @@ def _write_npz(anim: Animation, fh) -> None:
         if s.rest is not None:
             arrays["skeleton_rest"] = np.asarray(s.rest, dtype=np.float64)
     np.savez_compressed(fh, **arrays)
-
-
-def _atomic_file(path: Path, write: Callable) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _replace(tmp: Path, path: Path) -> None:
-    """Rename the finished folder `tmp` onto `path`, replacing a previous file or folder."""
-    if not path.exists():
-        os.replace(tmp, path)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
-    os.replace(path, old / "x")
-    os.replace(tmp, path)
-    shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,204 @@
+"""Output safety: nothing the user did not ask to replace is deleted or overwritten (skingim.outputs)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from skingim.animation import Animation, Skeleton
+from skingim.cli import main
+from skingim.encoder import encode_animation
+from skingim.errors import SkingimError
+from skingim.outputs import TEMP_PREFIX, FrameFolder, atomic_file, claim_file, claim_frame_folder, sweep
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+if str(REPO_ROOT) not in sys.path:
+    sys.path.insert(0, str(REPO_ROOT))
+
+from datasets_scripts import synthetic as S  # noqa: E402
+
+
+def snapshot(folder: Path) -> dict:
+    """Every path under `folder` -> (kind, size, sha256 of the content)."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        rel = str(p.relative_to(folder))
+        if p.is_dir():
+            out[rel] = ("dir", 0, "")
+        else:
+            out[rel] = ("file", p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest())
+    return out
+
+
+@pytest.fixture(scope="module")
+def small_sgim(tmp_path_factory) -> Path:
+    d = S.twisting_cylinder(n_vertices=300, frames=5)
+    skel = Skeleton(R=d["rotations"], T=d["translations"], W=d["weights"])
+    anim = Animation(P=d["vertices"].astype(np.float64), F=d["faces"].astype(np.int64), fps=30.0,
+                     rest=d["rest_vertices"], skeleton=skel)
+    out = tmp_path_factory.mktemp("safety") / "a.sgim"
+    encode_animation(anim, out, width=32, skinning="lbs", dt=True)
+    return out
+
+
+@pytest.fixture
+def proj(tmp_path, small_sgim) -> Path:
+    """A project folder holding the stream and an unrelated file."""
+    p = tmp_path / "proj"
+    p.mkdir()
+    (p / "a.sgim").write_bytes(small_sgim.read_bytes())
+    (p / "notes.txt").write_text("keep me\n")
+    return p
+
+
+def _one_error_line(capsys, name: str) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert name in err[0], err
+    return err[0]
+
+
+def test_decode_into_working_folder_is_refused(proj, capsys, monkeypatch):
+    before = snapshot(proj)
+    monkeypatch.chdir(proj)
+    assert main(["decode", "a.sgim", "-o", "."]) == 2
+    assert "holds the input" in _one_error_line(capsys, ".")
+    (proj / "a.sgim").rename(proj.parent / "a.sgim")
+    before = snapshot(proj)
+    assert main(["decode", "../a.sgim", "-o", "."]) == 2
+    assert "not skingim frames ('notes.txt')" in _one_error_line(capsys, ".")
+    assert snapshot(proj) == before
+
+
+def test_decode_into_input_folder_is_refused(proj, capsys):
+    before = snapshot(proj.parent)
+    assert main(["decode", str(proj / "a.sgim"), "-o", str(proj)]) == 2
+    _one_error_line(capsys, str(proj))
+    assert snapshot(proj.parent) == before
+
+
+def test_output_that_is_the_input_is_refused(proj, capsys):
+    before = snapshot(proj)
+    assert main(["decode", str(proj / "a.sgim"), "-o", str(proj / "a.sgim"), "--format", "npz",
+                 "--force"]) == 2
+    assert "overwrite the input" in _one_error_line(capsys, "a.sgim")
+    assert snapshot(proj) == before
+
+
+def test_existing_file_needs_force(proj, capsys):
+    target = proj / "out.npz"
+    target.write_bytes(b"user data")
+    before = snapshot(proj)
+    assert main(["decode", str(proj / "a.sgim"), "-o", str(target)]) == 2
+    assert "--force" in _one_error_line(capsys, "out.npz")
+    assert snapshot(proj) == before
+    assert main(["decode", str(proj / "a.sgim"), "-o", str(target), "--force"]) == 0
+    with np.load(target) as z:
+        assert z["vertices"].shape == (5, 290, 3)  # twisting_cylinder(300) has 290 vertices
+    assert not [p for p in proj.iterdir() if p.name.startswith(TEMP_PREFIX)]
+
+
+def test_decode_folder_new_empty_or_own_frames(proj, tmp_path, capsys):
+    src = str(proj / "a.sgim")
+    new = tmp_path / "new" / "frames"
+    assert main(["decode", src, "-o", str(new)]) == 0
+    assert sorted(p.name for p in new.iterdir()) == [f"frame_{k:04d}.ply" for k in range(5)]
+    # our own earlier frames are replaced, the stale extra ones removed
+    assert main(["decode", src, "-o", str(new), "--frames", "-2:"]) == 0
+    assert sorted(p.name for p in new.iterdir()) == ["frame_0000.ply", "frame_0001.ply"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["decode", src, "-o", str(empty), "--format", "obj"]) == 0
+    assert len(list(empty.iterdir())) == 5
+    # one foreign file: refused, nothing touched
+    (new / "mine.txt").write_text("x")
+    before = snapshot(new)
+    capsys.readouterr()
+    assert main(["decode", src, "-o", str(new)]) == 2
+    assert "mine.txt" in _one_error_line(capsys, str(new))
+    assert snapshot(new) == before
+    # a file where a folder is wanted
+    assert main(["decode", src, "-o", str(proj / "notes.txt")]) == 2
+    _one_error_line(capsys, "notes.txt")
+    assert (proj / "notes.txt").read_text() == "keep me\n"
+
+
+def test_unwritable_output_folder(proj, tmp_path, capsys):
+    if os.geteuid() == 0:
+        pytest.skip("root ignores folder permissions")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        assert main(["decode", str(proj / "a.sgim"), "-o", str(ro / "x.npz")]) == 2
+        assert "not writable" in _one_error_line(capsys, "ro")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_outputs_honour_the_umask(proj, tmp_path):
+    old = os.umask(0o027)
+    try:
+        assert main(["decode", str(proj / "a.sgim"), "-o", str(tmp_path / "o.npz")]) == 0
+        assert main(["decode", str(proj / "a.sgim"), "-o", str(tmp_path / "f")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "o.npz").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "f").stat().st_mode & 0o777 == 0o750
+    assert (tmp_path / "f" / "frame_0000.ply").stat().st_mode & 0o777 == 0o640
+
+
+def test_writers_leave_nothing_on_failure(tmp_path):
+    (tmp_path / "keep").write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with atomic_file(tmp_path / "keep") as fh:
+            fh.write(b"new, partial")
+            raise RuntimeError("boom")
+    assert (tmp_path / "keep").read_bytes() == b"old"
+    d = tmp_path / "frames"
+    d.mkdir()
+    (d / "frame_0000.ply").write_bytes(b"old frame")
+    with pytest.raises(KeyboardInterrupt):
+        with FrameFolder(d) as f:
+            f.write("frame_0000.ply", b"new")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["frame_0000.ply", "frames", "keep"]
+    assert (d / "frame_0000.ply").read_bytes() == b"old frame"
+
+
+def test_claims_are_checked_before_work(tmp_path):
+    inp = tmp_path / "in.npz"
+    inp.write_bytes(b"x")
+    with pytest.raises(SkingimError, match="overwrite the input"):
+        claim_file(tmp_path / "." / "in.npz", inputs=[inp], force=True)
+    link = tmp_path / "link.npz"
+    link.symlink_to(inp)
+    with pytest.raises(SkingimError, match="overwrite the input"):
+        claim_file(link, inputs=[inp], force=True)
+    with pytest.raises(SkingimError, match="is a folder"):
+        claim_file(tmp_path, force=True)
+    with pytest.raises(SkingimError, match="not a folder"):
+        claim_frame_folder(inp / "sub")
+    assert claim_file(tmp_path / "deep" / "new.sgim") == tmp_path / "deep" / "new.sgim"
+
+
+def test_sweep_removes_only_dead_temporaries(tmp_path):
+    import subprocess
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    stale = tmp_path / f"{TEMP_PREFIX}{dead}-x.sgim.abc.tmp"
+    live = tmp_path / f"{TEMP_PREFIX}{os.getpid()}-y.sgim.abc.tmp"
+    young = tmp_path / f"{TEMP_PREFIX}{dead}-z.sgim.abc.tmp"
+    other = tmp_path / ".hidden-user-file"
+    for p in (stale, live, young, other):
+        p.write_bytes(b"t")
+    old = os.stat(stale).st_mtime - 3600
+    for p in (stale, live, other):
+        os.utime(p, (old, old))
+    assert sweep(tmp_path) == [stale.name]
+    assert live.exists() and young.exists() and other.exists()

@@ -202,3 +202,19 @@ def test_sweep_removes_only_dead_temporaries(tmp_path):
         os.utime(p, (old, old))
     assert sweep(tmp_path) == [stale.name]
     assert live.exists() and young.exists() and other.exists()
+
+
+def test_encode_refuses_its_input_and_existing_outputs(proj, capsys):
+    from skingim.io import save_animation
+
+    src = proj / "in.npz"
+    d = S.twisting_cylinder(n_vertices=100, frames=3)
+    save_animation(Animation(P=d["vertices"], F=d["faces"], fps=30.0), src)
+    before = snapshot(proj)
+    assert main(["encode", str(src), "-o", str(src), "--no-progress"]) == 2
+    assert "overwrite the input" in _one_error_line(capsys, "in.npz")
+    assert main(["encode", str(src), "-o", str(proj / "a.sgim"), "--no-progress"]) == 2
+    assert "--force" in _one_error_line(capsys, "a.sgim")
+    assert main(["encode", str(src), "-o", str(proj), "--no-progress"]) == 2
+    assert "is a folder" in _one_error_line(capsys, "proj")
+    assert snapshot(proj) == before

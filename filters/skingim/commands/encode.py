@@ -11,6 +11,7 @@ def register(sub) -> None:
                        "of rotation), then per frame the pose and the differential texture, video coded.")
     p.add_argument("path", help="animation (OBJ/PLY folder, .tar.gz, .npz, .glb, ...)")
     p.add_argument("-o", "--output", required=True, help="output .sgim file")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--width", type=int, default=DEFAULTS["width"],
                    help="geometry image width W (default: automatic from the vertex count, 64 for "
                    "horse_gallop; 128 with --connectivity gim)")
@@ -57,8 +58,11 @@ def register(sub) -> None:
 def run(args) -> dict:
     from skingim.encoder import encode_animation
     from skingim.io import load_animation
+    from skingim.outputs import claim_file, install_signal_handlers
     from skingim.progress import TqdmProgress, null_progress
 
+    install_signal_handlers()
+    claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
     anim = load_animation(args.path)
     bar = null_progress if args.no_progress else TqdmProgress("encode")
     kw = {}

@@ -117,9 +117,9 @@ def claim_file(path, inputs: Iterable = (), force: bool = False) -> Path:
     without `force`, or in a folder that cannot be created or written.
     """
     p = Path(os.fspath(path)).expanduser()
-    _check_not_input(p, inputs)
     if p.is_dir():
         raise SkingimError(f"{p}: is a folder; give a file name")
+    _check_not_input(p, inputs)
     if p.exists() or p.is_symlink():
         if not force:
             raise SkingimError(f"{p}: exists; use --force to replace it")

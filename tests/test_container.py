@@ -1,6 +1,7 @@
 """.sgim container: golden bytes, round trip, streaming members, and every malformed-file case
 (truncation at every offset, a flipped bit at every offset, wrong magic / version, missing members)."""
 
+import hashlib
 import os
 
 import numpy as np
@@ -9,13 +10,14 @@ from skingim.container import MAGIC, ContainerReader, ContainerWriter
 from skingim.errors import FormatError, SkingimError
 from skingim.video import decode_video, encode_video
 
-# The tiny container written by `write_golden`, byte for byte (217 bytes; layout in docs/format.md).
+# The tiny container written by `write_golden`, byte for byte (249 bytes; layout in docs/format.md).
 GOLDEN_HEX = (
-    "895347494d0d0a1a0100000000000000e7438b6b4d454d420000080051000000000000006d616e69666573747f5bcfbb"
+    "895347494d0d0a1a0200000000000000044404e54d454d420000080051000000000000006d616e69666573747f5bcfbb"
     "7b226d616e69666573745f76657273696f6e223a312c226d656d62657273223a5b2269736d225d2c226d6f64656c223a"
     "7b226f6666736574223a5b302e352c2d312c325d2c2273697a65223a312e357d7d55be53204d454d4201000300030000"
     "000000000069736dd8a7bef578797a67ba8eeb4d454d42020005000500000000000000706f7365737ce20e2100010203"
-    "04ccd35a5153454e4402000000d900000000000000d15829f6"
+    "04ccd35a5153454e4402000000f900000000000000578c9f9d8a0eaface1be8215d0b369a704c8decb3cb9f07441582a"
+    "c0659213829f987019"
 )
 GOLDEN_MANIFEST = {"manifest_version": 1, "members": ["ism"], "model": {"offset": [0.5, -1, 2], "size": 1.5}}
 GOLDEN_MEMBERS = {"ism": b"xyz", "poses": bytes(range(5))}
@@ -47,10 +49,12 @@ def test_read_golden(tmp_path):
     assert members == GOLDEN_MEMBERS
     assert rest == ["ism"] and stream == ["poses"]
     with ContainerReader(p) as r:
-        assert r.version == (1, 0)
+        assert r.version == (2, 0)
         assert r.sizes() == {"manifest": 81, "ism": 3, "poses": 5}
         ss = r.section_sizes()
-        assert ss["total"] == 217 and ss["stream"] == 16 + 5 + 4 + 5 + 4
+        assert ss["total"] == 249 and ss["stream"] == 16 + 5 + 4 + 5 + 4
+        # the file digest is the SHA-256 of every byte before it
+        assert r.digest == hashlib.sha256(p.read_bytes()[:-36]).hexdigest()
         assert r.section("poses") == "stream"
 
 
@@ -97,14 +101,15 @@ def test_wrong_magic_version_and_missing_member(tmp_path):
     p.write_bytes(b"PK\x03\x04" + bytes(good[4:]))
     with pytest.raises(FormatError, match="wrong magic"):
         ContainerReader(p)
-    # Version 2.0 with a correct header checksum: refused by version, not by checksum.
+    # Versions 3.0 and 1.0 with a correct header checksum: refused by version, not by checksum.
     import struct
     import zlib
 
-    head = MAGIC + struct.pack("<HHI", 2, 0, 0)
-    p.write_bytes(head + struct.pack("<I", zlib.crc32(head)) + bytes(good[20:]))
-    with pytest.raises(FormatError, match="version 2.0"):
-        ContainerReader(p)
+    for major, msg in ((3, "unsupported container version 3.0"), (1, "version 1.0 has no file digest")):
+        head = MAGIC + struct.pack("<HHI", major, 0, 0)
+        p.write_bytes(head + struct.pack("<I", zlib.crc32(head)) + bytes(good[20:]))
+        with pytest.raises(FormatError, match=msg):
+            ContainerReader(p)
     p.write_bytes(bytes(good))
     with ContainerReader(p) as r, pytest.raises(FormatError, match="missing member 'wsm'"):
         r.read("wsm")
@@ -114,7 +119,7 @@ def test_wrong_magic_version_and_missing_member(tmp_path):
     w.add("other", b"1")
     w.manifest = {"members": []}  # bypass the writer's own check to forge such a file
     w.close()
-    with pytest.raises(FormatError, match="missing member"):
+    with pytest.raises(FormatError, match=r"missing member\(s\) \['ism'\]"):
         ContainerReader(q)
     with pytest.raises(FormatError, match="cannot open"):
         ContainerReader(tmp_path / "nope.sgim")
@@ -166,12 +171,9 @@ def test_streamed_video_member_round_trip(tmp_path):
         out = np.stack(list(decode_video(r.open_stream("dt_video"), v["codec"], v["shape"])))
         r.verify()
     assert np.abs(out - fr).max() <= 0.025
-    # A corrupted video byte is caught by the member checksum.
+    # A corrupted video byte is caught when the file is opened, whatever is read afterwards.
     data = bytearray(p.read_bytes())
     data[len(data) - 100] ^= 0x10
     p.write_bytes(bytes(data))
-    with ContainerReader(p) as r:
-        with pytest.raises(FormatError, match="dt_video"):
-            r.read("dt_video")
-        with pytest.raises(FormatError, match="checksum"):
-            r.verify()
+    with pytest.raises(FormatError, match="member 'dt_video' fails its checksum"):
+        ContainerReader(p)

@@ -218,3 +218,122 @@ def test_encode_refuses_its_input_and_existing_outputs(proj, capsys):
     assert main(["encode", str(src), "-o", str(proj), "--no-progress"]) == 2
     assert "is a folder" in _one_error_line(capsys, "proj")
     assert snapshot(proj) == before
+
+
+# -------------------------------------------------------------------------------------------------
+# Integrity: every flipped byte and every member from another file is refused (container version 2)
+
+
+def _records(data: bytes) -> tuple[bytes, list[tuple[str, bytes]], bytes]:
+    """Split a container into (header, [(name, whole record bytes)], end record)."""
+    import struct
+
+    pos, out = 20, []
+    while data[pos:pos + 4] == b"MEMB":
+        nlen, size = struct.unpack_from("<HQ", data, pos + 6)
+        name = data[pos + 16: pos + 16 + nlen].decode()
+        end = pos + 16 + nlen + 4 + size + 4
+        out.append((name, data[pos:end]))
+        pos = end
+    return data[:20], out, data[pos:]
+
+
+def _splice(header: bytes, records: list[tuple[str, bytes]], end: bytes) -> bytes:
+    """Reassemble records the way a careful splicer would: end record count, size and CRC fixed up,
+    the digest (which the splicer cannot know without rehashing) kept."""
+    import struct
+    import zlib
+
+    body = header + b"".join(r for _, r in records)
+    size = len(body) + len(end)
+    fields = struct.pack("<4sIQ", b"SEND", len(records) - 1, size) + end[16:48]
+    return body + fields + struct.pack("<I", zlib.crc32(fields))
+
+
+def _manifest_record(manifest: dict) -> bytes:
+    import json
+    import struct
+    import zlib
+
+    text = json.dumps(manifest, sort_keys=True, separators=(",", ":")).encode()
+    head = struct.pack("<4sBBHQ", b"MEMB", 0, 0, 8, len(text)) + b"manifest"
+    return head + struct.pack("<I", zlib.crc32(head)) + text + struct.pack("<I", zlib.crc32(text))
+
+
+@pytest.fixture(scope="module")
+def cow_pair(datasets, tmp_path_factory):
+    """Two streams of 8 cow frames (same layout; frames 0-7 and 1-8, different DT quality), and one
+    ffv1 stream of 16 frames whose DT video is larger than 1 MiB."""
+    from skingim.decompose import DecomposeParams
+    from skingim.io import load_animation
+
+    a = load_animation(datasets / "elastic_cow" / "anim.npz")
+    cow = Animation(P=a.P[:8].copy(), F=a.F, fps=a.fps)
+    d = tmp_path_factory.mktemp("integrity")
+    kw = dict(decompose_params=DecomposeParams(bones=6, iterations=3), connectivity="original", dt=True,
+              width=64)
+    encode_animation(cow, d / "a.sgim", quality=40, **kw)
+    encode_animation(Animation(P=a.P[1:9].copy(), F=a.F, fps=a.fps), d / "b.sgim", quality=60, **kw)
+    encode_animation(Animation(P=a.P[:16].copy(), F=a.F, fps=a.fps), d / "big.sgim", codec="ffv1",
+                     quality=16, **{**kw, "width": 128})
+    return d / "a.sgim", d / "b.sgim", d / "big.sgim"
+
+
+def test_flips_inside_a_large_dt_video_are_refused(cow_pair, tmp_path, capsys):
+    from skingim.container import ContainerReader
+    from skingim.decoder import Decoder
+    from skingim.errors import FormatError
+
+    big = cow_pair[2]
+    data = big.read_bytes()
+    with ContainerReader(big) as r:
+        _, start, size, _ = r._index["dt_video"]
+    assert size > 1 << 20  # beyond the 1 MiB buffer after which the old reader lost track
+    rng = np.random.default_rng(3)
+    offsets = np.concatenate([rng.integers(start + (1 << 20), start + size, 40),
+                              rng.integers(start, start + size, 10)])
+    p = tmp_path / "flip.sgim"
+    for off in offsets:
+        bad = bytearray(data)
+        bad[int(off)] ^= 1 << int(rng.integers(0, 8))
+        p.write_bytes(bytes(bad))
+        with pytest.raises(FormatError, match="member 'dt_video' fails its checksum"):
+            with Decoder(p) as dec:
+                for _ in dec.frames():
+                    pass
+    assert main(["decode", str(p), "-o", str(tmp_path / "o.npz")]) == 2
+    assert "flip.sgim" in _one_error_line(capsys, "dt_video")
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
+    import json
+
+    from skingim.decoder import Decoder
+    from skingim.errors import FormatError
+
+    a, b = (_records(p.read_bytes()) for p in cow_pair[:2])
+    ha, ra, ea = a
+    rb = dict(b[1])
+    names = [n for n, _ in ra]
+    assert {"poses", "dt_scales", "dt_fix"} <= set(names)
+    cases = {}
+    for member in ("poses", "dt_scales", "dt_fix", "dt_video", "mcgim"):
+        assert rb[member] != dict(ra)[member]
+        cases[f"swap_{member}"] = _splice(ha, [(n, rb[n] if n == member else r) for n, r in ra], ea)
+    manifest = json.loads(dict(ra)["manifest"][28:-4])
+    dropped = dict(manifest, members=[n for n in manifest["members"] if n != "dt_fix"],
+                   stream={k: v for k, v in manifest["stream"].items() if k != "dt_fix"})
+    cases["drop_dt_fix"] = _splice(ha, [("manifest", _manifest_record(dropped))]
+                                   + [(n, r) for n, r in ra[1:] if n != "dt_fix"], ea)
+    cases["swap_manifest"] = _splice(ha, [("manifest", rb["manifest"])] + ra[1:], ea)
+    for name, blob in cases.items():
+        p = tmp_path / f"{name}.sgim"
+        p.write_bytes(blob)
+        with pytest.raises(FormatError, match="file digest does not match"):
+            Decoder(p)
+        assert main(["decode", str(p), "-o", str(tmp_path / f"{name}.npz")]) == 2
+        _one_error_line(capsys, f"{name}.sgim")
+        assert not (tmp_path / f"{name}.npz").exists()
+    # the splicer itself is right: splicing a file's own records back gives the same bytes
+    assert _splice(ha, ra, ea) == cow_pair[0].read_bytes()

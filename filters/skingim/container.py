@@ -2,20 +2,27 @@
 
 A file is a fixed header, then a sequence of named members, then an end record::
 
-    header (20 B) | manifest member | rest members ... | stream members ... | end record (20 B)
+    header (20 B) | manifest member | rest members ... | stream members ... | end record (52 B)
 
 Every member record carries its name, section (manifest / rest / stream), size and two CRC32s (one
 over the record header, one over the data); the header and the end record carry a CRC32 too, so
-every byte of a valid file is covered by a checksum and no byte is slack. Records are contiguous and
-the end record states the member count and the file size, so a truncated file, a flipped byte, a
-wrong magic or version, or a missing member is always reported as one `FormatError` naming the file.
+every byte of a valid file is covered by a checksum and no byte is slack. The end record also holds
+the file digest, a SHA-256 over every byte before it: members are bound to their file, so a member
+copied from another file (with its own CRCs), a dropped member or an edited manifest is refused.
 
-Writing goes to a temporary file in the target folder, renamed over `path` on a successful close;
-members can be written in pieces (`add_stream`) so that a large video is never held twice.
+Integrity does not depend on how a member is read later: opening reads the whole file once in
+chunks (constant memory) and checks every CRC and the digest before the manifest is trusted, so the
+DT video's demuxer, which seeks, only ever sees verified bytes. Every failure is one `FormatError`
+naming the file. Files of container version 1 (no digest) are refused with a message saying so.
+
+Writing goes to a temporary file in the target folder (`skingim.outputs` naming, umask
+permissions), renamed over `path` on a successful close; members can be written in pieces
+(`add_stream`) so that a large video is never held twice.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -29,7 +36,7 @@ from skingim.errors import FormatError, SkingimError
 __all__ = ["ContainerReader", "ContainerWriter", "MAGIC", "VERSION"]
 
 MAGIC = b"\x89SGIM\r\n\x1a"  # 8 bytes; the high bit and CR LF / ^Z catch text-mode transfers
-VERSION = (1, 0)  # (major, minor): a reader accepts its own major and any minor
+VERSION = (2, 0)  # (major, minor): a reader accepts its own major and any minor
 MANIFEST_VERSION = 1
 SECTION_MANIFEST, SECTION_REST, SECTION_STREAM = 0, 1, 2
 SECTIONS = {"rest": SECTION_REST, "stream": SECTION_STREAM}
@@ -37,13 +44,14 @@ _SECTION_NAMES = {SECTION_MANIFEST: "manifest", SECTION_REST: "rest", SECTION_ST
 
 _HEADER = struct.Struct("<8sHHI")  # magic, major, minor, flags; then crc32
 _REC = struct.Struct("<4sBBHQ")  # tag, section, reserved, name length, data size; name; crc32
-_END = struct.Struct("<4sIQ")  # tag, member count, file size; then crc32
+_END = struct.Struct("<4sIQ32s")  # tag, member count, file size, file digest; then crc32
 _CRC = struct.Struct("<I")
 HEADER_SIZE = _HEADER.size + 4
 END_SIZE = _END.size + 4
 REC_TAG, END_TAG = b"MEMB", b"SEND"
 MAX_NAME = 255
 MAX_MANIFEST = 64 << 20
+MAX_MEMBERS = 4096
 _CHUNK = 1 << 20
 
 
@@ -58,6 +66,11 @@ def _check_name(name: str) -> bytes:
     if not 1 <= len(b) <= MAX_NAME:
         raise SkingimError(f"member name {name!r}: 1..{MAX_NAME} UTF-8 bytes expected")
     return b
+
+
+def _digest_tail(count: int, size: int) -> bytes:
+    """The end-record fields the file digest covers after the records (tag, count, size)."""
+    return struct.pack("<4sIQ", END_TAG, count, size)
 
 
 class _MemberWriter(io.RawIOBase):
@@ -115,20 +128,28 @@ class _MemberWriter(io.RawIOBase):
             return
         fh = self._owner._fh
         fh.flush()
-        # CRC over the member's bytes as they are in the file (the muxer may have seeked back).
+        # CRC over the member's bytes as they are in the file (the muxer may have seeked back); the
+        # file digest takes the finished record, in file order (members are closed in order).
+        nb = self._name.encode("utf-8")
+        head = _REC.pack(REC_TAG, self._section, 0, len(nb), self._end) + nb
+        head += _CRC.pack(_crc(head))
+        sha = self._owner._sha
+        sha.update(head)
         crc = 0
         fh.seek(self._data_start)
         left = self._end
         while left:
             chunk = fh.read(min(_CHUNK, left))
+            if not chunk:
+                raise SkingimError(f"{self._owner.path}: member {self._name!r} shrank while written")
             crc = _crc(chunk, crc)
+            sha.update(chunk)
             left -= len(chunk)
         fh.seek(self._data_start + self._end)
         fh.write(_CRC.pack(crc))
-        nb = self._name.encode("utf-8")
-        head = _REC.pack(REC_TAG, self._section, 0, len(nb), self._end) + nb
+        sha.update(_CRC.pack(crc))
         fh.seek(self._rec_start)
-        fh.write(head + _CRC.pack(_crc(head)))
+        fh.write(head)
         fh.seek(0, io.SEEK_END)
         self._owner._finish_member(self._name, self._section, self._end)
         super().close()
@@ -158,15 +179,20 @@ class ContainerWriter:
             raise SkingimError(f"manifest is not JSON-serializable: {e}") from None
         self.path = os.fspath(path)
         self.manifest = manifest
+        from skingim.outputs import temp_prefix
+
         folder = os.path.dirname(os.path.abspath(self.path))
-        fd, self._tmp = tempfile.mkstemp(prefix=".sgim-", suffix=".tmp", dir=folder)
+        fd, self._tmp = tempfile.mkstemp(prefix=temp_prefix(os.path.basename(self.path)), suffix=".tmp",
+                                         dir=folder)
         self._fh = os.fdopen(fd, "w+b")
         self._names: list[str] = []
         self._sizes: dict[str, int] = {}
         self._open_member: _MemberWriter | None = None
         self._stream_started = False
         head = _HEADER.pack(MAGIC, VERSION[0], VERSION[1], 0)
-        self._fh.write(head + _CRC.pack(_crc(head)))
+        head += _CRC.pack(_crc(head))
+        self._fh.write(head)
+        self._sha = hashlib.sha256(head)  # the file digest: every byte before the end record's digest
         m = _MemberWriter(self, "manifest", SECTION_MANIFEST)
         self._open_member = m
         m.write(text.encode("utf-8"))
@@ -210,7 +236,8 @@ class ContainerWriter:
         return self._open_member
 
     def close(self) -> None:
-        """Write the end record, check the promised members, and rename into place."""
+        """Write the end record (with the file digest), check the promised members, and rename into
+        place."""
         if self._fh is None:
             return
         try:
@@ -219,13 +246,19 @@ class ContainerWriter:
             missing = [n for n in self.manifest.get("members", []) if n not in self._sizes]
             if missing:
                 raise SkingimError(f"{self.path}: manifest lists members never added: {missing}")
+            if len(self._names) > MAX_MEMBERS:
+                raise SkingimError(f"{self.path}: more than {MAX_MEMBERS} members")
             size = self._fh.tell() + END_SIZE
-            end = _END.pack(END_TAG, len(self._names), size)
+            self._sha.update(_digest_tail(len(self._names), size))
+            end = _END.pack(END_TAG, len(self._names), size, self._sha.digest())
             self._fh.write(end + _CRC.pack(_crc(end)))
             self._fh.flush()
             os.fsync(self._fh.fileno())
             self._fh.close()
             self._fh = None
+            from skingim.outputs import apply_umask
+
+            apply_umask(self._tmp)
             os.replace(self._tmp, self.path)
         except BaseException:
             self.abort()
@@ -251,14 +284,12 @@ class ContainerWriter:
 
 
 class _MemberReader(io.RawIOBase):
-    """Read-only, seekable view of one member; verifies the CRC when read sequentially to the end."""
+    """Read-only, seekable view of one member whose data the reader has already verified."""
 
-    def __init__(self, reader: ContainerReader, name: str, start: int, size: int, crc: int):
+    def __init__(self, reader: ContainerReader, name: str, start: int, size: int):
         super().__init__()
-        self._r, self._name, self._start, self._size, self._crc_expect = reader, name, start, size, crc
+        self._r, self._name, self._start, self._size = reader, name, start, size
         self._pos = 0
-        self._crc = 0
-        self._seq = True  # CRC tracking valid while reads are sequential from 0
 
     def readable(self):
         return True
@@ -274,11 +305,6 @@ class _MemberReader(io.RawIOBase):
         pos = base + offset
         if pos < 0:
             raise ValueError("negative seek position")
-        if pos != self._pos:
-            if pos == 0:
-                self._seq, self._crc = True, 0
-            else:
-                self._seq = False
         self._pos = pos
         return pos
 
@@ -292,22 +318,23 @@ class _MemberReader(io.RawIOBase):
         if len(data) != n:
             raise FormatError(f"{self._r.path}: member {self._name!r} truncated")
         b[:n] = data
-        if self._seq:
-            self._crc = _crc(data, self._crc)
         self._pos += n
-        if self._seq and self._pos == self._size and self._crc != self._crc_expect:
-            raise FormatError(f"{self._r.path}: member {self._name!r} fails its checksum (corrupted)")
         return n
 
 
 class ContainerReader:
-    """Read a `.sgim` file. Opening validates the header, every record header and the end record.
+    """Read a `.sgim` file (container version 2).
+
+    Opening validates the header, every record header and the end record, then reads the whole
+    file once in chunks (constant memory): every member's CRC-32 and the file digest are checked
+    before the manifest is trusted. Any failure is a FormatError naming the file.
 
     Attributes
     ----------
     path : str
     version : (major, minor)
     manifest : dict (already verified)
+    digest : hex SHA-256 file digest (identifies the file's content)
     """
 
     def __init__(self, path):
@@ -320,6 +347,8 @@ class ContainerReader:
             self._index: dict[str, tuple[int, int, int, int]] = {}  # name -> (section, start, size, crc)
             self._order: list[str] = []
             self._scan()
+            self._verify_all()
+            self._read_manifest()
         except BaseException:
             self._fh.close()
             raise
@@ -334,6 +363,7 @@ class ContainerReader:
         return b
 
     def _scan(self):
+        """Walk the record headers (not the data): layout, names, sizes, order, end record."""
         fh = self._fh
         fsize = os.fstat(fh.fileno()).st_size
         head = fh.read(HEADER_SIZE)
@@ -344,6 +374,9 @@ class ContainerReader:
         magic, major, minor, flags = _HEADER.unpack(head[:-4])
         if _CRC.unpack(head[-4:])[0] != _crc(head[:-4]):
             self._fail("header fails its checksum (corrupted)")
+        if major == 1:
+            self._fail(f"container version {major}.{minor} has no file digest (this reader: "
+                       f"{VERSION[0]}.x); encode the source again with this skingim")
         if major != VERSION[0]:
             self._fail(f"unsupported container version {major}.{minor} (this reader: {VERSION[0]}.x)")
         if flags != 0:
@@ -355,13 +388,14 @@ class ContainerReader:
             tag = self._read_exact(4, f"the record at byte {pos}")
             if tag == END_TAG:
                 end = tag + self._read_exact(END_SIZE - 4, "the end record")
-                _, count, size = _END.unpack(end[:-4])
+                _, count, size, digest = _END.unpack(end[:-4])
                 if _CRC.unpack(end[-4:])[0] != _crc(end[:-4]):
                     self._fail("end record fails its checksum (corrupted)")
                 if size != fsize or pos + END_SIZE != fsize:
                     self._fail(f"file size {fsize} differs from the recorded {size} (truncated or padded)")
                 if count != len(self._order):
                     self._fail(f"end record counts {count} members, found {len(self._order)}")
+                self._end_pos, self._digest = pos, digest
                 break
             if tag != REC_TAG:
                 self._fail(f"bad record tag {tag!r} at byte {pos} (corrupted)")
@@ -390,6 +424,8 @@ class ContainerReader:
             last_section = section
             if name in self._index:
                 self._fail(f"duplicate member {name!r}")
+            if len(self._order) >= MAX_MEMBERS:
+                self._fail(f"more than {MAX_MEMBERS} members")
             fh.seek(start + size)
             crc_d = _CRC.unpack(self._read_exact(4, f"member {name!r}"))[0]
             self._index[name] = (section, start, size, crc_d)
@@ -400,6 +436,34 @@ class ContainerReader:
             self._fail("no manifest")
         if self._index["manifest"][2] > MAX_MANIFEST:
             self._fail("manifest larger than 64 MiB")
+
+    def _verify_all(self):
+        """One sequential pass over the file: each member's CRC-32 (which member is corrupted) and
+        the SHA-256 file digest (a member from another file, a dropped member, an edited manifest)."""
+        fh = self._fh
+        fh.seek(0)
+        sha = hashlib.sha256()
+        order = sorted(self._index.items(), key=lambda kv: kv[1][1])
+        pos = 0
+        for name, (_sec, start, size, crc) in order:
+            sha.update(self._read_exact(start - pos, f"the record header of {name!r}"))
+            c, left = 0, size
+            while left:
+                chunk = self._read_exact(min(_CHUNK, left), f"member {name!r}")
+                c = _crc(chunk, c)
+                sha.update(chunk)
+                left -= len(chunk)
+            if c != crc:
+                self._fail(f"member {name!r} fails its checksum (corrupted)")
+            pos = start + size
+        sha.update(self._read_exact(self._end_pos - pos, "the last record"))
+        sha.update(_digest_tail(len(self._order), self._end_pos + END_SIZE))
+        if sha.digest() != self._digest:
+            self._fail("file digest does not match (a member copied from another file, a member "
+                       "dropped, or the manifest edited)")
+        self.digest = self._digest.hex()
+
+    def _read_manifest(self):
         raw = self._read_member("manifest")
         try:
             manifest = json.loads(raw.decode("utf-8"))
@@ -413,7 +477,7 @@ class ContainerReader:
         members = manifest.get("members", [])
         if not isinstance(members, list):
             self._fail("manifest 'members' is not a list")
-        missing = [n for n in members if n not in self._index]
+        missing = [n for n in members if not isinstance(n, str) or n not in self._index or n == "manifest"]
         if missing:
             self._fail(f"missing member(s) {missing} listed in the manifest")
         self.manifest = manifest
@@ -422,8 +486,8 @@ class ContainerReader:
         _, start, size, crc = self._index[name]
         self._fh.seek(start)
         data = self._read_exact(size, f"member {name!r}")
-        if _crc(data) != crc:
-            self._fail(f"member {name!r} fails its checksum (corrupted)")
+        if _crc(data) != crc:  # verified on open; a file changed since then is caught here
+            self._fail(f"member {name!r} fails its checksum (corrupted, or the file changed)")
         return data
 
     def _entry(self, name: str):
@@ -441,26 +505,29 @@ class ContainerReader:
         """"rest" or "stream"."""
         return _SECTION_NAMES[self._entry(name)[0]]
 
-    def read(self, name: str) -> bytes:
-        """The member's bytes, checksum verified (FormatError if missing or corrupted)."""
-        self._entry(name)
+    def size(self, name: str) -> int:
+        """Data bytes of one member (FormatError if missing)."""
+        return self._entry(name)[2]
+
+    def read(self, name: str, max_size: int | None = None) -> bytes:
+        """The member's bytes, verified (FormatError if missing, corrupted or larger than max_size)."""
+        size = self._entry(name)[2]
+        if max_size is not None and size > max_size:
+            self._fail(f"member {name!r} holds {size} bytes, more than the {max_size} its manifest allows")
         return self._read_member(name)
 
     def open_stream(self, name: str) -> BinaryIO:
         """A seekable binary file object over one member, for large members (e.g. the DT video).
 
-        The checksum is verified (FormatError) when the member is read sequentially to its end;
-        use `verify` to check members read out of order.
+        Its bytes were verified when the file was opened, so a demuxer that seeks sees verified
+        data whatever its access pattern (the file must not be rewritten while it is read).
         """
-        _, start, size, crc = self._entry(name)
-        return io.BufferedReader(_MemberReader(self, name, start, size, crc), buffer_size=_CHUNK)
+        _, start, size, _c = self._entry(name)
+        return io.BufferedReader(_MemberReader(self, name, start, size), buffer_size=_CHUNK)
 
     def verify(self) -> None:
-        """Check every member's checksum, reading in chunks (FormatError on the first bad one)."""
-        for name in self._order:
-            with self.open_stream(name) as f:
-                while f.read(_CHUNK):
-                    pass
+        """Read the file again and check every checksum and the digest (e.g. after a long pause)."""
+        self._verify_all()
 
     def sizes(self) -> dict[str, int]:
         """Data bytes per member (the manifest included under "manifest")."""

@@ -38,7 +38,7 @@ from pathlib import Path
 from skingim.errors import SkingimError
 
 __all__ = ["TEMP_PREFIX", "claim_file", "atomic_file", "temp_file", "claim_frame_folder", "FrameFolder",
-           "install_signal_handlers", "sweep", "apply_umask", "is_our_frame"]
+           "install_signal_handlers", "sweep", "temp_prefix", "apply_umask", "is_our_frame"]
 
 TEMP_PREFIX = ".skingim-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
@@ -57,7 +57,8 @@ def apply_umask(path, folder: bool = False) -> None:
     os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
 
 
-def _temp_prefix(name: str) -> str:
+def temp_prefix(name: str) -> str:
+    """The recognisable prefix of this process's temporaries for an output called `name`."""
     return f"{TEMP_PREFIX}{os.getpid()}-{name[:60]}."
 
 
@@ -133,7 +134,7 @@ def claim_file(path, inputs: Iterable = (), force: bool = False) -> Path:
 @contextlib.contextmanager
 def temp_file(folder, name: str = "part", suffix: str = ".tmp") -> Iterator[str]:
     """A scratch file path in `folder` (recognisable name, removed when the block exits)."""
-    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(name), suffix=suffix, dir=os.fspath(folder))
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(name), suffix=suffix, dir=os.fspath(folder))
     os.close(fd)
     try:
         yield tmp
@@ -151,7 +152,7 @@ def atomic_file(path, mode: str = "wb") -> Iterator:
     """
     p = Path(os.fspath(path))
     folder = p.parent if str(p.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(p.name), suffix=".tmp", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(p.name), suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, mode) as fh:
             yield fh
@@ -207,7 +208,7 @@ class FrameFolder:
         self.path = Path(os.fspath(path))
         self._existing = self.path.is_dir()
         base = self.path if self._existing else (self.path.parent if str(self.path.parent) else Path("."))
-        self.tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(self.path.name), dir=base))
+        self.tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(self.path.name), dir=base))
         self.names: list[str] = []
 
     def write(self, name: str, data: bytes) -> None:

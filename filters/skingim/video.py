@@ -480,15 +480,25 @@ def _decode_pyav(data, spec: CodecSpec, H: int, W: int) -> Iterator[np.ndarray]:
         if st is None:
             raise FormatError(f"{spec.name} video stream: no video track")
         st.thread_type = "AUTO"
+        expect_h = 3 * ph if spec.layout == "luma" else ph
+        cc = st.codec_context
+        if cc is None:
+            raise FormatError(f"{spec.name} video stream: no decodable video track")
+        if (cc.width or pw) != pw or (cc.height or expect_h) != expect_h:
+            raise FormatError(f"{spec.name} video stream: frames of {cc.width}x{cc.height}, expected "
+                              f"{pw}x{expect_h}")
+        # the decoder itself refuses much larger frames (a bitstream may claim another size than its
+        # container header), so memory stays of the order of the declared shape; the margin covers
+        # decoders that check their padded picture (mpeg4 adds edges around the macroblock grid)
+        cc.options = {**cc.options, "max_pixels": str(4 * pw * expect_h + (1 << 16))}
         try:
             for frame in container.decode(st):
                 fmt = frame.format
                 name = fmt.name
                 bits = _bits_of(name)
-                expect_h = 3 * ph if spec.layout == "luma" else ph
-                if frame.height < expect_h or frame.width < pw:
+                if frame.height != expect_h or frame.width != pw:
                     raise FormatError(f"{spec.name} video stream: frame {frame.width}x{frame.height} "
-                                      f"smaller than the expected {pw}x{expect_h}")
+                                      f"differs from the expected {pw}x{expect_h}")
                 dtype = np.uint8 if bits <= 8 else np.uint16
                 planes = []
                 for p in frame.planes:
@@ -496,7 +506,7 @@ def _decode_pyav(data, spec: CodecSpec, H: int, W: int) -> Iterator[np.ndarray]:
                     planes.append(a.reshape(-1, p.line_size // a.itemsize)[: p.height, : p.width])
                 q = _unpack(planes, spec, H, W, ph)
                 yield q.astype(np.float64) / ((1 << bits) - 1)
-        except av.FFmpegError as e:
+        except (av.FFmpegError, ValueError) as e:
             raise FormatError(f"{spec.name} video stream: decoding failed ({e})") from None
     finally:
         container.close()

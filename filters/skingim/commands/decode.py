@@ -68,6 +68,7 @@ def run(args) -> dict:
     from skingim.animation import Animation
     from skingim.decoder import Decoder
     from skingim.io import write_npz
+    from skingim.limits import preflight
     from skingim.outputs import atomic_file, claim_file, claim_frame_folder, install_signal_handlers
 
     install_signal_handlers()
@@ -76,6 +77,7 @@ def run(args) -> dict:
         out = claim_file(args.output, inputs=[args.input], force=args.force)
     else:
         out = claim_frame_folder(args.output, inputs=[args.input])
+    preflight(args.input)  # integrity, declared shapes and member expansion, before any allocation
     with Decoder(args.input) as d:
         start, stop = parse_frames(args.frames, d.n_frames)
         t0 = time.perf_counter()

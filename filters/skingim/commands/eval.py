@@ -86,8 +86,10 @@ def run(args) -> dict:
     from skingim.commands.decode import parse_frames
     from skingim.decoder import Decoder
     from skingim.io import load_animation
+    from skingim.limits import preflight
     from skingim.progress import TqdmProgress, null_progress
 
+    preflight(args.input)
     anim = load_animation(args.path)
     with Decoder(args.input) as d:
         k = d.n_frames

@@ -1,0 +1,261 @@
+"""Resource limits of a `.sgim` stream, checked before anything is allocated.
+
+A stream's manifest declares its shapes (frames, bones, geometry-image size, output vertices and
+faces); the decoder's memory must follow those shapes, never what a member's compressed bytes
+expand to. This module gives:
+
+* `Limits`: the largest animation a decoder accepts (frames, vertices, faces, bones, geometry
+  image side and texel count). Defaults are far above any real animation; each can be set with an
+  environment variable (`SKINGIM_MAX_FRAMES`, `SKINGIM_MAX_VERTICES`, `SKINGIM_MAX_FACES`,
+  `SKINGIM_MAX_BONES`, `SKINGIM_MAX_TEXTURE`).
+* `declared_shapes(manifest, limits)`: the manifest's shapes as checked integers (FormatError when a
+  shape is missing, not an integer, inconsistent, or above a limit).
+* `member_bounds(shapes)`: the largest decompressed size each compressed member may have, and the
+  exact size of the raw ones, derived from the shapes.
+* `bounded_decompress(data, max_size, what, method)`: lzma / zlib decompression that stops (one
+  FormatError) as soon as the output would pass `max_size`; peak memory is `max_size`.
+* `preflight(path)`: all of the above on a file, with every compressed member expanded in chunks
+  (constant memory, output discarded), before a `Decoder` touches it.
+"""
+
+from __future__ import annotations
+
+import lzma
+import os
+import zlib
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from skingim.errors import FormatError
+
+__all__ = ["Limits", "declared_shapes", "member_bounds", "bounded_decompress", "preflight"]
+
+_ENV = {"max_frames": "SKINGIM_MAX_FRAMES", "max_vertices": "SKINGIM_MAX_VERTICES",
+        "max_faces": "SKINGIM_MAX_FACES", "max_bones": "SKINGIM_MAX_BONES",
+        "max_texture": "SKINGIM_MAX_TEXTURE"}
+_CHUNK = 1 << 20
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Largest declared shapes a decoder accepts.
+
+    max_texture bounds each side of the geometry image and of the DT video; the texel count is
+    bounded by max_texture squared.
+    """
+
+    max_frames: int = 1_000_000
+    max_vertices: int = 10_000_000
+    max_faces: int = 20_000_000
+    max_bones: int = 4096
+    max_texture: int = 4096
+
+    @classmethod
+    def from_env(cls) -> Limits:
+        """Defaults, overridden by the SKINGIM_MAX_* environment variables (positive integers)."""
+        kw = {}
+        for f in fields(cls):
+            raw = os.environ.get(_ENV[f.name])
+            if raw is None:
+                continue
+            try:
+                value = int(raw)
+            except ValueError:
+                value = 0
+            if value < 1:
+                raise FormatError(f"{_ENV[f.name]}={raw!r}: a positive integer expected")
+            kw[f.name] = value
+        return cls(**kw)
+
+
+def _int(m: dict, path: str, lo: int, hi: int, what: str | None = None) -> int:
+    cur = m
+    for key in path.split("."):
+        if not isinstance(cur, dict) or key not in cur:
+            raise FormatError(f"manifest lacks {path}")
+        cur = cur[key]
+    if isinstance(cur, bool) or not isinstance(cur, int):
+        raise FormatError(f"manifest {path} is not an integer ({cur!r})")
+    if not lo <= cur <= hi:
+        limit = f" (limit {hi}{', ' + what if what else ''})" if cur > hi else ""
+        raise FormatError(f"manifest {path} = {cur} is outside {lo}..{hi}{limit}")
+    return cur
+
+
+def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
+    """The shapes a stream manifest declares, checked against each other and against `limits`.
+
+    Returns a dict: frames k, bones b, height H, width W, chart_rows, seam_row, n_seam, texels (the
+    bound cr*W + n_seam on valid texels), map_bits, connectivity, vertices / faces of the original
+    mesh (connectivity "original"), strip_triangles / excluded_cells, video_shape (H, W).
+    """
+    lim = limits or Limits.from_env()
+    if not isinstance(m, dict):
+        raise FormatError("manifest is not a JSON object")
+    t = lim.max_texture
+    s = {"frames": _int(m, "video.frames", 1, lim.max_frames, "SKINGIM_MAX_FRAMES"),
+         "bones": _int(m, "skeleton.bones", 1, lim.max_bones, "SKINGIM_MAX_BONES"),
+         "height": _int(m, "gim.height", 1, t, "SKINGIM_MAX_TEXTURE"),
+         "width": _int(m, "gim.width", 1, t, "SKINGIM_MAX_TEXTURE")}
+    H, W = s["height"], s["width"]
+    s["chart_rows"] = _int(m, "gim.chart_rows", 1, H)
+    s["seam_row"] = _int(m, "gim.seam_row", s["chart_rows"] + 1, H)
+    s["n_seam"] = _int(m, "gim.n_seam", 0, (H - s["seam_row"]) * W)
+    s["texels"] = s["chart_rows"] * W + s["n_seam"]
+    s["map_bits"] = _int(m, "skinning.map_bits", 1, 16)
+    s["strip_triangles"] = _int(m, "rest.strip_triangles", 0, 2 * H * W)
+    s["excluded_cells"] = _int(m, "rest.excluded_cells", 0, H * W)
+    shape = m.get("video", {}).get("shape")
+    if not (isinstance(shape, list) and len(shape) == 2):
+        raise FormatError("manifest video.shape is not [H, W]")
+    vs = []
+    for i, v in enumerate(shape):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= t:
+            raise FormatError(f"manifest video.shape[{i}] = {v!r} is outside 1..{t} (SKINGIM_MAX_TEXTURE)")
+        vs.append(v)
+    if tuple(vs) != (H, W):
+        raise FormatError(f"manifest video.shape {vs} differs from the geometry image {[H, W]}")
+    s["video_shape"] = (H, W)
+    s["connectivity"] = m.get("connectivity", "gim")
+    if s["connectivity"] == "original":
+        s["vertices"] = _int(m, "original.vertices", 1, lim.max_vertices, "SKINGIM_MAX_VERTICES")
+        s["faces"] = _int(m, "original.faces", 0, lim.max_faces, "SKINGIM_MAX_FACES")
+    else:
+        if s["texels"] > lim.max_vertices:
+            raise FormatError(f"the geometry image declares {s['texels']} texels, more than the "
+                              f"{lim.max_vertices} vertices allowed (SKINGIM_MAX_VERTICES)")
+        s["vertices"] = s["texels"]
+    poses = m.get("stream", {}).get("poses", {})
+    if isinstance(poses, dict) and ("frames" in poses or "bones" in poses):
+        if (poses.get("frames"), poses.get("bones")) != (s["frames"], s["bones"]):
+            raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
+                              f"bones, the stream {s['frames']} of {s['bones']}")
+    return s
+
+
+def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple[str, int, bool]]:
+    """member -> (kind, bytes, exact): kind "lzma" / "zlib" (decompressed size) or "raw" (stored
+    size), derived from the declared shapes `s` (`declared_shapes`); exact False marks an upper
+    bound. `valid`, the number of valid chart texels (set bits of the mask), makes the texture and
+    skinning-map sizes exact."""
+    k, b, W, cr = s["frames"], s["bones"], s["width"], s["chart_rows"]
+    tex = s["texels"] if valid is None else valid + s["n_seam"]
+    ex = valid is not None
+    map_bytes = 1 if s["map_bits"] <= 8 else 2
+    out = {"mask": ("lzma", -(-cr * W // 8), True),
+           "mcgim": ("lzma", 12 * tex, ex), "cor": ("lzma", 12 * tex, ex),
+           "seam": ("lzma", 4 * (3 * s["strip_triangles"] + s["excluded_cells"]), True),
+           "ism": ("lzma", 3 * map_bytes * tex, ex), "wsm": ("lzma", 3 * map_bytes * tex, ex),
+           "dt_scales": ("raw", 12 * k, True)}
+    ph = m.get("stream", {}).get("poses", {})
+    mode = ph.get("mode") if isinstance(ph, dict) else None
+    method = ph.get("compression") if isinstance(ph, dict) else None
+    per = {"quat16": 14, "affine32": 48}.get(mode)
+    out["poses"] = ("zlib" if method == "zlib" else "lzma", (per or 48) * k * b, per is not None)
+    if s["connectivity"] == "original":
+        n, f = s["vertices"], s["faces"]
+        enc = m.get("original", {}).get("face_encoding")
+        if enc == "canon-lzma":
+            out["faces"] = ("lzma", 12 * f, True)
+        out["vertex_map"] = ("lzma", 14 * n, True)
+    fx = m.get("stream", {}).get("dt_fix")
+    if isinstance(fx, dict):
+        bound = s["vertices"] if fx.get("domain") == "vertex" else tex
+        out[str(fx.get("member", "dt_fix"))] = ("lzma", 4 * (k + 4 * k * bound), False)
+    return out
+
+
+def bounded_decompress(data: bytes, max_size: int, what: str, method: str = "lzma",
+                       keep: bool = True, exact: bool = False) -> bytes:
+    """Decompress `data` (one lzma / xz stream, or zlib) to at most `max_size` bytes.
+
+    Raises FormatError when the data is corrupt, when its output would exceed `max_size` (the
+    decompressor stops at max_size + 1 bytes, so a bomb costs no more), when it is shorter than
+    `max_size` with exact=True, or when bytes follow the end of the stream (concatenated streams are
+    refused: `lzma.decompress` would expand them all). keep=False expands in 1 MiB pieces and
+    discards them (checks only).
+    """
+    if method == "lzma":
+        d = lzma.LZMADecompressor()
+        errors: tuple = (lzma.LZMAError,)
+    elif method == "zlib":
+        d = zlib.decompressobj()
+        errors = (zlib.error,)
+    else:
+        raise FormatError(f"{what}: unknown compression {method!r}")
+    out, total = [], 0
+    try:
+        if method == "lzma":
+            buf = d.decompress(data, max_length=min(_CHUNK, max_size + 1))
+            while True:
+                total += len(buf)
+                if total > max_size:
+                    break
+                if keep:
+                    out.append(buf)
+                if d.eof or (not buf and d.needs_input):
+                    break
+                buf = d.decompress(b"", max_length=min(_CHUNK, max_size + 1 - total))
+            tail, done = d.unused_data, d.eof
+        else:
+            buf = d.decompress(data, min(_CHUNK, max_size + 1))
+            while True:
+                total += len(buf)
+                if total > max_size:
+                    break
+                if keep:
+                    out.append(buf)
+                if d.eof or not d.unconsumed_tail:
+                    break
+                buf = d.decompress(d.unconsumed_tail, min(_CHUNK, max_size + 1 - total))
+            tail, done = d.unused_data, d.eof
+    except errors as exc:
+        raise FormatError(f"{what} is corrupt: {exc}") from None
+    if total > max_size:
+        raise FormatError(f"{what} decompresses to more than the {max_size} bytes its declared shape "
+                          "allows (corrupt or hostile)")
+    if not done:
+        raise FormatError(f"{what} is corrupt: compressed data ends early")
+    if exact and total != max_size:
+        raise FormatError(f"{what} holds {total} bytes, its declared shape {max_size}")
+    if tail:
+        raise FormatError(f"{what} is corrupt: {len(tail)} bytes after the compressed data")
+    return b"".join(out) if keep else b""
+
+
+def preflight(path, limits: Limits | None = None) -> dict:
+    """Check a stream file before decoding: container integrity, declared shapes against `limits`,
+    and every compressed member's expansion against its bound (expanded in 1 MiB pieces, output
+    discarded; memory stays constant). Returns the declared shapes.
+
+    Raises FormatError (message starting with the path) on the first problem.
+    """
+    from skingim.container import ContainerReader
+
+    p = os.fspath(path)
+    with ContainerReader(p) as r:
+        m = r.manifest
+        if m.get("format") != "skingim.sgim":
+            return {}  # not a stream: the Decoder reports it
+        try:
+            s = declared_shapes(m, limits)
+            names = set(r.names())
+            valid = None
+            if "mask" in names:  # the valid-texel count makes the texture sizes exact
+                _, size, _ = member_bounds(s, m)["mask"]
+                bits = bounded_decompress(r.read("mask"), size, "member 'mask'", exact=True)
+                n_chart = s["chart_rows"] * s["width"]
+                valid = int(np.unpackbits(np.frombuffer(bits, np.uint8))[:n_chart].sum())
+            for name, (kind, size, exact) in member_bounds(s, m, valid).items():
+                if name not in names or name == "mask":
+                    continue
+                if kind == "raw":
+                    if r.size(name) != size:
+                        raise FormatError(f"member {name!r} holds {r.size(name)} bytes, expected {size}")
+                    continue
+                bounded_decompress(r.read(name), size, f"member {name!r}", kind, keep=False, exact=exact)
+        except FormatError as exc:
+            msg = str(exc)
+            raise FormatError(msg if msg.startswith(p) else f"{p}: {msg}") from None
+    return s

@@ -337,3 +337,92 @@ def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
         assert not (tmp_path / f"{name}.npz").exists()
     # the splicer itself is right: splicing a file's own records back gives the same bytes
     assert _splice(ha, ra, ea) == cow_pair[0].read_bytes()
+
+
+# -------------------------------------------------------------------------------------------------
+# Memory bombs: files whose members or manifest claim huge sizes are refused at a small peak memory
+
+
+def rewrite(src: Path, dst: Path, manifest=None, members: dict | None = None) -> Path:
+    """A valid container (digest and CRCs right) with the manifest and some members replaced: what a
+    hostile writer produces."""
+    from skingim.container import ContainerReader, ContainerWriter
+
+    members = members or {}
+    with ContainerReader(src) as r:
+        m = manifest(dict(r.manifest)) if manifest else r.manifest
+        with ContainerWriter(dst, m) as w:
+            for name in r.names():
+                w.add(name, members.get(name, r.read(name)), section=r.section(name))
+    return dst
+
+
+def _set(m: dict, path: str, value) -> dict:
+    import copy
+
+    m = copy.deepcopy(m)
+    cur = m
+    keys = path.split(".")
+    for k in keys[:-1]:
+        cur = cur[k]
+    cur[keys[-1]] = value
+    return m
+
+
+def _lzma_bomb(gib: float) -> bytes:
+    """Concatenated xz streams of 16 MiB of zeros each: `lzma.decompress` expands them all."""
+    import lzma
+
+    one = lzma.compress(bytes(16 << 20), preset=0)
+    return one * int(gib * 64)
+
+
+def _peak_decode(path: Path, out: Path) -> tuple[int, int, str]:
+    """(exit code, peak RSS in MB, stderr) of `skingim decode path -o out` in a fresh process."""
+    import subprocess
+
+    probe = ("import resource, subprocess, sys\n"
+             "r = subprocess.run([sys.executable, '-m', 'skingim.cli', 'decode', sys.argv[1], '-o',"
+             " sys.argv[2]], capture_output=True, text=True)\n"
+             "print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss // 1024)\n"
+             "sys.stderr.write(r.stderr)\n")
+    p = subprocess.run([sys.executable, "-c", probe, str(path), str(out)], capture_output=True, text=True,
+                       timeout=300)
+    code, mb = map(int, p.stdout.split())
+    return code, mb, p.stderr
+
+
+def test_memory_bombs_are_refused_with_bounded_memory(small_sgim, tmp_path):
+    from skingim.container import ContainerReader
+    from skingim.video import encode_video
+
+    with ContainerReader(small_sgim) as r:
+        m = r.manifest
+    bomb = _lzma_bomb(1.0)  # ~150 kB expanding to 1 GiB
+    assert len(bomb) < 200_000
+    big_video = encode_video(np.full((2, 1024, 1024, 3), 0.5), "ffv1", 8)  # frames far above the shape
+    cases = {
+        "lzma_bomb_mcgim": ({}, {"mcgim": bomb}, "member 'mcgim' decompresses to more than"),
+        "lzma_bomb_dt_fix": ({}, {"dt_fix": bomb}, "member 'dt_fix' decompresses to more than"),
+        "lzma_bomb_vertex_map": ({}, {"vertex_map": bomb}, "member 'vertex_map' decompresses to more than"),
+        "gim_height": ({"gim.height": 10**6}, {}, "gim.height = 1000000 is outside"),
+        "gim_width": ({"gim.width": 40000, "video.shape": [m["gim"]["height"], 40000]}, {},
+                      "gim.width = 40000 is outside"),
+        "frames": ({"video.frames": 10**9, "stream.poses.frames": 10**9}, {}, "video.frames = 1000000000"),
+        "bones": ({"skeleton.bones": 10**7, "stream.poses.bones": 10**7}, {}, "skeleton.bones = 10000000"),
+        "chart_rows": ({"gim.chart_rows": m["gim"]["height"] + 5}, {}, "gim.chart_rows"),
+        "n_seam": ({"gim.n_seam": 10**9}, {}, "gim.n_seam = 1000000000"),
+        "video_frame_size": ({"video.codec": "ffv1"}, {"dt_video": big_video}, "frames of 1024x1024"),
+        "height_as_float": ({"gim.height": 1e6}, {}, "gim.height is not an integer"),
+    }
+    for name, (edits, members, msg) in cases.items():
+        man = m
+        for key, value in edits.items():
+            man = _set(man, key, value)
+        p = rewrite(small_sgim, tmp_path / f"{name}.sgim", manifest=lambda _m, man=man: man, members=members)
+        code, mb, err = _peak_decode(p, tmp_path / f"{name}.npz")
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1, (name, code, err[-2000:])
+        assert f"{name}.sgim" in lines[0] and msg in lines[0], (name, lines)
+        assert mb < 300, (name, mb)
+        assert not (tmp_path / f"{name}.npz").exists()

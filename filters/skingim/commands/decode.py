@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
 from pathlib import Path
 
@@ -25,6 +26,23 @@ def parse_frames(spec: str | None, k: int) -> tuple[int, int]:
     if not (0 <= start < stop <= k):
         raise SkingimError(f"--frames {spec} is outside the {k} frames of the stream")
     return start, stop
+
+
+@contextlib.contextmanager
+def naming(path):
+    """Errors raised inside the block name `path` (prefixed when their message does not), and a
+    MemoryError becomes one such line instead of a traceback."""
+    p = str(path)
+    try:
+        yield
+    except SkingimError as exc:
+        msg = str(exc)
+        if msg.startswith(p):
+            raise
+        raise type(exc)(f"{p}: {msg}") from None
+    except MemoryError:
+        raise SkingimError(f"{p}: out of memory while decoding (the stream's declared size exceeds "
+                           "this machine; see SKINGIM_MAX_* in docs/format.md)") from None
 
 
 def register(sub) -> None:
@@ -61,15 +79,8 @@ def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
 
 
 def run(args) -> dict:
-    import time
-
-    import numpy as np
-
-    from skingim.animation import Animation
-    from skingim.decoder import Decoder
-    from skingim.io import write_npz
     from skingim.limits import preflight
-    from skingim.outputs import atomic_file, claim_file, claim_frame_folder, install_signal_handlers
+    from skingim.outputs import claim_file, claim_frame_folder, install_signal_handlers
 
     install_signal_handlers()
     fmt = args.format or ("npz" if str(args.output).endswith(".npz") else "ply")
@@ -77,7 +88,21 @@ def run(args) -> dict:
         out = claim_file(args.output, inputs=[args.input], force=args.force)
     else:
         out = claim_frame_folder(args.output, inputs=[args.input])
-    preflight(args.input)  # integrity, declared shapes and member expansion, before any allocation
+    with naming(args.input):
+        preflight(args.input)  # integrity, declared shapes and member expansion, before any allocation
+        return _decode(args, out, fmt)
+
+
+def _decode(args, out: Path, fmt: str) -> dict:
+    import time
+
+    import numpy as np
+
+    from skingim.animation import Animation
+    from skingim.decoder import Decoder
+    from skingim.io import write_npz
+    from skingim.outputs import atomic_file
+
     with Decoder(args.input) as d:
         start, stop = parse_frames(args.frames, d.n_frames)
         t0 = time.perf_counter()

@@ -83,20 +83,22 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
 
 
 def run(args) -> dict:
-    from skingim.commands.decode import parse_frames
+    from skingim.commands.decode import naming, parse_frames
     from skingim.decoder import Decoder
     from skingim.io import load_animation
     from skingim.limits import preflight
     from skingim.progress import TqdmProgress, null_progress
 
-    preflight(args.input)
+    with naming(args.input):
+        preflight(args.input)
     anim = load_animation(args.path)
-    with Decoder(args.input) as d:
+    with naming(args.input), Decoder(args.input) as d:
         k = d.n_frames
-    frames = parse_frames(args.frames, k)
+        frames = parse_frames(args.frames, k)
     bar = null_progress if args.no_progress else TqdmProgress("eval")
     try:
-        return {"input": str(args.input), **evaluate(anim, args.input, frames, args.samples, bar)}
+        with naming(args.input):
+            return {"input": str(args.input), **evaluate(anim, args.input, frames, args.samples, bar)}
     finally:
         if isinstance(bar, TqdmProgress):
             bar.close()

@@ -97,25 +97,31 @@ def _check_not_input(path: Path, inputs: Iterable) -> None:
             raise SkingimError(f"{path}: output folder holds the input {inp}; choose another folder")
 
 
-def _check_folder(folder: Path, what: Path) -> None:
-    """The folder that will hold `what`: created if missing; must be a writable folder."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise SkingimError(f"{what}: {folder} exists and is not a folder") from None
-    except OSError as e:
-        raise SkingimError(f"{what}: cannot create the folder {folder} ({e.strerror})") from None
-    if not folder.is_dir():
-        raise SkingimError(f"{what}: {folder} is not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise SkingimError(f"{what}: the folder {folder} is not writable")
+def _check_folder(folder: Path, what: Path, create: bool) -> None:
+    """The folder that will hold `what`: created (with create) or its nearest existing ancestor
+    checked; must be a writable folder."""
+    if create:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise SkingimError(f"{what}: {folder} exists and is not a folder") from None
+        except OSError as e:
+            raise SkingimError(f"{what}: cannot create the folder {folder} ({e.strerror})") from None
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise SkingimError(f"{what}: {probe} exists and is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise SkingimError(f"{what}: the folder {probe} is not writable")
 
 
-def claim_file(path, inputs: Iterable = (), force: bool = False) -> Path:
+def claim_file(path, inputs: Iterable = (), force: bool = False, create: bool = True) -> Path:
     """Check an output file before any work is done (see module notes); returns it as a Path.
 
     Raises SkingimError (one line naming `path`) when it is an input, a folder, an existing file
-    without `force`, or in a folder that cannot be created or written.
+    without `force`, or in a folder that cannot be created or written. create=True makes the
+    missing folders now (for writers that put scratch files there); otherwise the writer does.
     """
     p = Path(os.fspath(path)).expanduser()
     if p.is_dir():
@@ -126,7 +132,7 @@ def claim_file(path, inputs: Iterable = (), force: bool = False) -> Path:
             raise SkingimError(f"{p}: exists; use --force to replace it")
         if not p.is_file():
             raise SkingimError(f"{p}: exists and is not a regular file")
-    _check_folder(p.parent if str(p.parent) else Path("."), p)
+    _check_folder(p.parent if str(p.parent) else Path("."), p, create)
     sweep(p.parent)
     return p
 
@@ -152,6 +158,7 @@ def atomic_file(path, mode: str = "wb") -> Iterator:
     """
     p = Path(os.fspath(path))
     folder = p.parent if str(p.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=temp_prefix(p.name), suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, mode) as fh:
@@ -171,27 +178,32 @@ def is_our_frame(name: str) -> bool:
     return bool(_FRAME_RE.match(name))
 
 
-def claim_frame_folder(path, inputs: Iterable = ()) -> Path:
-    """Check a frame-folder output before any work (see module notes); returns it as a Path."""
+def claim_frame_folder(path, inputs: Iterable = (), ours=is_our_frame, what: str = "skingim frames") -> Path:
+    """Check a folder output before any work (see module notes); returns it as a Path.
+
+    `ours(name)` tells the file names this writer produces; an existing folder holding any other
+    entry is refused (`what` names them in the message). Missing folders are made by the writer.
+    """
     p = Path(os.fspath(path)).expanduser()
     _check_not_input(p, inputs)
     if p.exists() or p.is_symlink():
         if not p.is_dir():
-            raise SkingimError(f"{p}: exists and is not a folder; frames go to a folder")
+            raise SkingimError(f"{p}: exists and is not a folder; this output is a folder")
         try:
             foreign = sorted(e.name for e in os.scandir(p) if not (e.is_file(follow_symlinks=False)
-                                                                   and is_our_frame(e.name)))
+                                                                   and ours(e.name)))
         except OSError as e:
             raise SkingimError(f"{p}: cannot list the folder ({e.strerror})") from None
         if foreign:
             more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
-            raise SkingimError(f"{p}: folder holds files that are not skingim frames ({foreign[0]!r}"
+            raise SkingimError(f"{p}: folder holds files that are not {what} ({foreign[0]!r}"
                                f"{more}); give an empty or new folder")
         if not os.access(p, os.W_OK | os.X_OK):
             raise SkingimError(f"{p}: the folder is not writable")
     else:
-        _check_folder(p.parent if str(p.parent) else Path("."), p)
-    sweep(p.parent if str(p.parent) else Path("."))
+        _check_folder(p.parent if str(p.parent) else Path("."), p, create=False)
+    if p.parent.exists():
+        sweep(p.parent)
     return p
 
 
@@ -208,6 +220,7 @@ class FrameFolder:
         self.path = Path(os.fspath(path))
         self._existing = self.path.is_dir()
         base = self.path if self._existing else (self.path.parent if str(self.path.parent) else Path("."))
+        base.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(self.path.name), dir=base))
         self.names: list[str] = []
 

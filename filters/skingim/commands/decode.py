@@ -85,7 +85,7 @@ def run(args) -> dict:
     install_signal_handlers()
     fmt = args.format or ("npz" if str(args.output).endswith(".npz") else "ply")
     if fmt == "npz":
-        out = claim_file(args.output, inputs=[args.input], force=args.force)
+        out = claim_file(args.output, inputs=[args.input], force=args.force, create=False)
     else:
         out = claim_frame_folder(args.output, inputs=[args.input])
     with naming(args.input):

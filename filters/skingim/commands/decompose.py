@@ -30,6 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("--frame0-rest", action="store_true",
                    help="use frame 0 as rest pose even when the input has its own rest mesh")
     p.add_argument("-o", "--output", required=True, help="skeleton JSON to write")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -56,7 +57,10 @@ def _load(path: str):
 
 def run(args) -> dict:
     from skingim.decompose import DecomposeParams, decompose, params_dict, write_skeleton_json
+    from skingim.outputs import apply_umask, claim_file, install_signal_handlers
     from skingim.progress import TqdmProgress, null_progress
+
+    install_signal_handlers()
 
     params = DecomposeParams(
         bones=args.bones,
@@ -65,12 +69,12 @@ def run(args) -> dict:
         seed=args.seed,
         smoothness=args.smoothness,
     ).validate()
+    out = claim_file(args.output, inputs=[args.path], force=args.force, create=False)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise SkingimError(f"{out}: the folder {out.parent} does not exist")
     anim = _load(args.path)
     if params.bones > anim.n_vertices:
-        raise SkingimError(f"--bones {params.bones} exceeds the vertex count {anim.n_vertices}")
-    out = Path(args.output)
-    if not out.parent.exists():
-        raise SkingimError(f"{out.parent}: output folder does not exist")
+        raise SkingimError(f"{args.path}: --bones {params.bones} exceeds its {anim.n_vertices} vertices")
     rest = None if args.frame0_rest else anim.rest
     progress = null_progress if args.no_progress else TqdmProgress("decompose")
     try:
@@ -88,4 +92,5 @@ def run(args) -> dict:
     }
     extra = {"rest": dec.V.tolist(), "params": params_dict(params), "metrics": dec.metrics()}
     write_skeleton_json(out, dec.to_skeleton(), extra)
+    apply_umask(out)  # the writer's mkstemp leaves 0600
     return result

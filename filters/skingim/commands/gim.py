@@ -20,17 +20,31 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+GIM_OUTPUTS = ("gim.json", "gim.png", "normals.png", "reconstructed.ply")
+
+
 def run(args) -> dict:
+    from pathlib import Path
+
     from skingim.animation import Animation
     from skingim.errors import SkingimError
     from skingim.gim import generate_gim, gim_report
-    from skingim.io import load_animation, save_animation
+    from skingim.io import load_animation, require_surface, save_animation
+    from skingim.outputs import apply_umask, claim_frame_folder, install_signal_handlers
     from skingim.progress import TqdmProgress
 
+    install_signal_handlers()
+    out = claim_frame_folder(args.output, inputs=[args.path], ours=lambda n: n in GIM_OUTPUTS,
+                             what="geometry-image outputs")
+    if not 32 <= args.width <= 1024:
+        raise SkingimError(f"--width {args.width} is outside 32..1024")
+    if args.max_cost is not None and not args.max_cost > 0:
+        raise SkingimError(f"--max-cost {args.max_cost} must be positive")
     anim = load_animation(args.path)
     if not 0 <= args.frame < anim.n_frames:
         raise SkingimError(f"{args.path}: frame {args.frame} out of range (the file has {anim.n_frames})")
     V, F = anim.P[args.frame], anim.F
+    require_surface(V, F, f"{args.path} (frame {args.frame})")
     chart_options = {} if args.max_cost is None else {"max_cost": args.max_cost}
     t0 = time.perf_counter()
     bar = TqdmProgress("geometry image")
@@ -38,8 +52,9 @@ def run(args) -> dict:
                       progress=bar)
     Vr, Fr = gi.reconstruct()
     seconds = time.perf_counter() - t0
-    sizes = gi.save(args.output)
-    from pathlib import Path
-
-    save_animation(Animation(P=Vr[None], F=Fr), Path(args.output) / "reconstructed.ply")
+    sizes = gi.save(out)
+    save_animation(Animation(P=Vr[None], F=Fr), Path(out) / "reconstructed.ply")
+    for name in GIM_OUTPUTS:  # gim's writer uses mkstemp (0600): give them the umask's mode
+        if (Path(out) / name).exists():
+            apply_umask(Path(out) / name)
     return gim_report(gi, V, F, sizes=sizes, seconds=seconds)

@@ -22,7 +22,8 @@ from skingim.errors import FormatError, SkingimError
 from skingim.io.obj import format_obj, parse_obj
 from skingim.io.ply import format_ply, parse_ply
 
-__all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key"]
+__all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key", "check_fps",
+           "require_surface", "write_npz"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
@@ -70,7 +71,7 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
     elif lower.endswith((".glb", ".gltf")):
         from skingim.io.gltf import load_gltf
 
-        anim = load_gltf(path, fps=30.0 if fps is None else float(fps))
+        anim = load_gltf(path, fps=30.0 if fps is None else check_fps(fps, f"{path} (--fps)"))
     elif lower.endswith(".md2"):
         from skingim.io.md2 import load_md2
 
@@ -84,10 +85,34 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
     if not anim.name:
         anim.name = _stem(path)
     if fps is not None:
-        if not np.isfinite(fps) or fps <= 0:
-            raise SkingimError(f"fps must be positive, got {fps}")
-        anim.fps = float(fps)
+        anim.fps = check_fps(fps, f"{path} (--fps)")
+    anim.fps = check_fps(anim.fps, str(path))
     return anim
+
+
+def check_fps(value, where: str) -> float:
+    """A playback rate as a float: a finite positive real scalar, else SkingimError naming `where`."""
+    arr = np.asarray(value)
+    if arr.ndim != 0 or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)) \
+            or np.issubdtype(arr.dtype, np.bool_):
+        raise FormatError(f"{where}: fps must be one number, got {arr.dtype} of shape {arr.shape}")
+    fps = float(arr)
+    if not np.isfinite(fps) or fps <= 0:
+        raise SkingimError(f"{where}: fps must be a positive finite number, got {fps:g}")
+    return fps
+
+
+def require_surface(V: np.ndarray, F: np.ndarray, where: str) -> None:
+    """Refuse a mesh with no area (every triangle degenerate): a geometry image, a skinning
+    decomposition or an encoder cannot parameterize it."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if len(F) == 0:
+        raise SkingimError(f"{where}: the mesh has no faces")
+    a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    if not scale > 0 or not (a > 1e-12 * scale * scale).any():
+        raise SkingimError(f"{where}: every triangle has zero area (nothing to parameterize)")
 
 
 def _stem(path: Path) -> str:
@@ -221,7 +246,10 @@ def _load_tar(path: Path) -> Animation:
     try:
         tf = tarfile.open(path, "r:*")
     except (tarfile.TarError, OSError, EOFError) as exc:
-        raise FormatError(f"{path}: unreadable archive ({exc})") from None
+        reason = " ".join(str(exc).split()) or type(exc).__name__  # tarfile's messages span lines
+        if path.stat().st_size == 0:
+            reason = "empty file"
+        raise FormatError(f"{path}: unreadable archive ({reason})") from None
     # Read the members in archive order: seeking backwards in a gzip stream decompresses it again.
     blobs: dict[str, bytes] = {}
     with tf:
@@ -253,7 +281,7 @@ def _load_npz(path: Path) -> Animation:
                                   "(expected vertices (k,n,3), faces (m,3), fps)")
             P = np.asarray(d["vertices"], dtype=np.float64)
             F = np.asarray(d["faces"])
-            fps = float(d["fps"]) if "fps" in keys else 30.0
+            fps = check_fps(d["fps"], f"{path} (fps)") if "fps" in keys else 30.0
             rest = np.asarray(d["rest"], dtype=np.float64) if "rest" in keys else None
             skel = None
             if {"skeleton_R", "skeleton_T", "skeleton_W"} <= keys:

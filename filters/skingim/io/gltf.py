@@ -11,6 +11,7 @@ R_kj, T_kj are the blocks of M_kj @ Gm^-1, so rest and frames share one coordina
 from __future__ import annotations
 
 import base64
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -46,17 +47,39 @@ class _Doc:
             elif uri.startswith("data:"):
                 data = base64.b64decode(uri.split(",", 1)[1])
             else:
-                from urllib.parse import unquote
-
-                try:
-                    data = (self.base / unquote(uri)).read_bytes()
-                except OSError as exc:
-                    raise FormatError(f"{self.name}: cannot read buffer {uri!r} ({exc.strerror})") from None
+                data = self._external(i, uri, buf.byteLength)
             if len(data) < (buf.byteLength or 0):
                 raise FormatError(f"{self.name}: buffer {i} is truncated "
                                   f"({len(data)} of {buf.byteLength} bytes)")
             self._buffers[i] = data
         return self._buffers[i]
+
+    def _external(self, i: int, uri: str, length) -> bytes:
+        """An external buffer: a relative URI to a regular file inside the glTF's own folder, read
+        up to its declared byteLength (no absolute paths, no `..` out of the folder, no devices)."""
+        from urllib.parse import unquote, urlsplit
+
+        parts = urlsplit(uri)
+        rel = unquote(parts.path)
+        if parts.scheme or parts.netloc or rel.startswith(("/", "\\")) or not rel:
+            raise FormatError(f"{self.name}: buffer {i} URI {uri!r} is not a relative path (only files "
+                              "next to the glTF are read)")
+        base = self.base.resolve()
+        target = (base / rel).resolve()
+        if base != target and base not in target.parents:
+            raise FormatError(f"{self.name}: buffer {i} URI {uri!r} points outside the glTF's folder")
+        if isinstance(length, bool) or not isinstance(length, int) or length < 0:
+            raise FormatError(f"{self.name}: buffer {i} has no valid byteLength")
+        try:
+            st = target.stat()
+            if not stat.S_ISREG(st.st_mode):
+                raise FormatError(f"{self.name}: buffer {i} URI {uri!r} is not a regular file")
+            if st.st_size < length:
+                raise FormatError(f"{self.name}: buffer {i} is truncated ({st.st_size} of {length} bytes)")
+            with open(target, "rb") as fh:
+                return fh.read(length)
+        except OSError as exc:
+            raise FormatError(f"{self.name}: cannot read buffer {uri!r} ({exc.strerror})") from None
 
     def _view(self, view_index: int, offset: int, count: int, dtype: np.dtype, ncomp: int) -> np.ndarray:
         bv = self.g.bufferViews[view_index]
@@ -216,14 +239,22 @@ def load_gltf(path, fps: float = 30.0, animation: int = 0) -> Animation:
 
     path = Path(path)
     name = str(path)
-    try:
-        if path.stat().st_size == 0:
-            raise FormatError(f"{name}: empty file")
-        gltf = pygltflib.GLTF2().load(str(path))
-    except SkingimError:
-        raise
-    except Exception as exc:  # pygltflib raises assorted errors on bad input
-        raise FormatError(f"{name}: unreadable glTF ({type(exc).__name__}: {exc})") from None
+    import warnings
+
+    # pygltflib (and dataclasses-json under it) warn on odd input: keep those in anim.warnings, one
+    # line each, instead of printing them ahead of a clean error line
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            if path.stat().st_size == 0:
+                raise FormatError(f"{name}: empty file")
+            gltf = pygltflib.GLTF2().load(str(path))
+        except SkingimError:
+            raise
+        except Exception as exc:  # pygltflib raises assorted errors on bad input
+            msg = " ".join(str(exc).split())
+            raise FormatError(f"{name}: unreadable glTF ({type(exc).__name__}: {msg})") from None
+    notes = sorted({f"{name}: " + " ".join(str(w.message).split()) for w in caught})
     if gltf is None:
         raise FormatError(f"{name}: unreadable glTF")
     unsupported = set(gltf.extensionsRequired or []) - _SUPPORTED_EXTENSIONS
@@ -231,7 +262,10 @@ def load_gltf(path, fps: float = 30.0, animation: int = 0) -> Animation:
         raise FormatError(f"{name}: needs unsupported glTF extension(s) {', '.join(sorted(unsupported))}")
     doc = _Doc(gltf, path.parent, name)
     try:
-        anim = _bake(doc, fps, animation)
+        with warnings.catch_warnings(record=True):
+            warnings.simplefilter("ignore")
+            anim = _bake(doc, fps, animation)
+        anim.warnings.extend(notes)
         if len(gltf.animations or []) > 1:
             anim.warnings.append(f"{name}: {len(gltf.animations)} animations, baked animation {animation}")
         return anim

@@ -37,7 +37,14 @@ def parse_ply(data: bytes, name: str = "<ply>") -> tuple[np.ndarray, np.ndarray]
         if tok[0] == "format":
             fmt = tok[1]
         elif tok[0] == "element":
-            elements.append([tok[1], int(tok[2]), []])
+            if len(tok) != 3 or not tok[2].isdigit():
+                raise FormatError(f"{name}: PLY element line {line.strip()!r} needs a non-negative "
+                                  "integer count")
+            count = int(tok[2])
+            if count > len(body):  # every element takes at least one byte of the body
+                raise FormatError(f"{name}: PLY element {tok[1]} declares {count} items, more than the "
+                                  f"{len(body)} bytes of data hold")
+            elements.append([tok[1], count, []])
         elif tok[0] == "property":
             if not elements:
                 raise FormatError(f"{name}: property before any element")

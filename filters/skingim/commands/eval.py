@@ -10,6 +10,9 @@ def register(sub) -> None:
                        description="Per-frame symmetric Hausdorff distance (percent of each input "
                        "frame's bbox diagonal, pymeshlab both ways), KG and max vertex error with the "
                        "original connectivity, the same for skinning only, and the rate figures.")
+    import re
+
+    p._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?\d*:-?\d*$")  # --frames -3:
     p.add_argument("path", help="the source animation")
     p.add_argument("input", help=".sgim file")
     p.add_argument("--frames", default=None, help="frame range A:B (default all)")

@@ -37,9 +37,9 @@ def run(args) -> dict:
     out = claim_frame_folder(args.output, inputs=[args.path], ours=lambda n: n in GIM_OUTPUTS,
                              what="geometry-image outputs")
     if not 32 <= args.width <= 1024:
-        raise SkingimError(f"--width {args.width} is outside 32..1024")
+        raise SkingimError(f"{args.path}: --width {args.width} is outside 32..1024")
     if args.max_cost is not None and not args.max_cost > 0:
-        raise SkingimError(f"--max-cost {args.max_cost} must be positive")
+        raise SkingimError(f"{args.path}: --max-cost {args.max_cost} must be positive")
     anim = load_animation(args.path)
     if not 0 <= args.frame < anim.n_frames:
         raise SkingimError(f"{args.path}: frame {args.frame} out of range (the file has {anim.n_frames})")

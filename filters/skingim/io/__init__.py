@@ -247,6 +247,8 @@ def _load_tar(path: Path) -> Animation:
         tf = tarfile.open(path, "r:*")
     except (tarfile.TarError, OSError, EOFError) as exc:
         reason = " ".join(str(exc).split()) or type(exc).__name__  # tarfile's messages span lines
+        if "could not be opened successfully" in reason:  # tarfile lists every method it tried
+            reason = "not a tar archive, plain or gzip / bzip2 / xz compressed"
         if path.stat().st_size == 0:
             reason = "empty file"
         raise FormatError(f"{path}: unreadable archive ({reason})") from None

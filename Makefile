@@ -5,7 +5,7 @@ VPY := $(VENV)/bin/python
 SHARED ?= $(abspath ../shared/datasets)
 export SKINGIM_DATASETS ?= $(SHARED)
 
-.PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean
+.PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
@@ -35,6 +35,12 @@ test-all:
 
 lint:
 	$(VENV)/bin/ruff check filters evaluation tests datasets_scripts
+
+# property-based fuzzing of the .sgim reader and decoder (tests/fuzz_sgim.py) for FUZZ_SECONDS;
+# the default test suite runs the same fuzzer for about a minute (tests/test_fuzz.py)
+FUZZ_SECONDS ?= 600
+fuzz:
+	$(VPY) tests/fuzz_sgim.py $(FUZZ_SECONDS)
 
 # benchmarks print JSON figures; they are not tests
 bench:

@@ -103,7 +103,20 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
     s["seam_row"] = _int(m, "gim.seam_row", s["chart_rows"] + 1, H)
     s["n_seam"] = _int(m, "gim.n_seam", 0, (H - s["seam_row"]) * W)
     s["texels"] = s["chart_rows"] * W + s["n_seam"]
-    s["map_bits"] = _int(m, "skinning.map_bits", 1, 16)
+    s["map_bits"] = _int(m, "skinning.map_bits", 8, 16)
+    if s["map_bits"] not in (8, 16):
+        raise FormatError(f"manifest skinning.map_bits = {s['map_bits']} is neither 8 nor 16")
+    s["position_bits"] = _int(m, "rest.position_bits", 1, 16)
+    poses = m.get("stream", {}).get("poses", {})
+    if not isinstance(poses, dict):
+        raise FormatError("manifest stream.poses is not an object")
+    if "bits" in poses:
+        s["pose_bits"] = _int(m, "stream.poses.bits", 1, 16)
+    if "order" in poses:
+        _int(m, "stream.poses.order", 1, 2)
+    if poses.get("mode") not in ("quat16", "affine32") or poses.get("compression") not in ("lzma", "zlib"):
+        raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
+                          f"{poses.get('compression')!r}")
     s["strip_triangles"] = _int(m, "rest.strip_triangles", 0, 2 * H * W)
     s["excluded_cells"] = _int(m, "rest.excluded_cells", 0, H * W)
     shape = m.get("video", {}).get("shape")
@@ -126,8 +139,7 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
             raise FormatError(f"the geometry image declares {s['texels']} texels, more than the "
                               f"{lim.max_vertices} vertices allowed (SKINGIM_MAX_VERTICES)")
         s["vertices"] = s["texels"]
-    poses = m.get("stream", {}).get("poses", {})
-    if isinstance(poses, dict) and ("frames" in poses or "bones" in poses):
+    if ("frames" in poses or "bones" in poses):
         if (poses.get("frames"), poses.get("bones")) != (s["frames"], s["bones"]):
             raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
                               f"bones, the stream {s['frames']} of {s['bones']}")
@@ -258,4 +270,6 @@ def preflight(path, limits: Limits | None = None) -> dict:
         except FormatError as exc:
             msg = str(exc)
             raise FormatError(msg if msg.startswith(p) else f"{p}: {msg}") from None
+        except (AttributeError, TypeError, KeyError, IndexError, OverflowError) as exc:
+            raise FormatError(f"{p}: malformed manifest ({type(exc).__name__}: {exc})") from None
     return s

@@ -305,6 +305,7 @@ def sweep(folder) -> list[str]:
 
 
 def _raise_exit(signum, frame):
+    signal.signal(signum, signal.SIG_DFL)  # a second signal of the same kind ends the process at once
     raise SystemExit(128 + signum)
 
 

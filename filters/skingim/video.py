@@ -473,7 +473,7 @@ def _decode_pyav(data, spec: CodecSpec, H: int, W: int) -> Iterator[np.ndarray]:
     ph, pw = _padded_size(spec, H, W)
     try:
         container = av.open(src, "r", format=spec.muxer)
-    except av.FFmpegError as e:
+    except (av.FFmpegError, ValueError, OSError) as e:  # ValueError / OSError: the file object's own
         raise FormatError(f"{spec.name} video stream: cannot open ({e})") from None
     try:
         st = container.streams.video[0] if container.streams.video else None

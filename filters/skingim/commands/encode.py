@@ -15,6 +15,7 @@ def register(sub) -> None:
                        "of rotation), then per frame the pose and the differential texture, video coded.")
     p.add_argument("path", help="animation (OBJ/PLY folder, .tar.gz, .npz, .glb, ...)")
     p.add_argument("-o", "--output", required=True, help="output .sgim file")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     cli_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     bars = p.add_mutually_exclusive_group()
@@ -29,10 +30,13 @@ def run(args) -> dict:
     from skingim.codec.encoder import encode_animation
     from skingim.codec.settings import EncodeSettings, options
     from skingim.io import load_animation
+    from skingim.outputs import claim_file, install_signal_handlers
     from skingim.progress import TqdmProgress, null_progress
 
     settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
     settings.validate()  # before loading the input: a bad option costs nothing
+    install_signal_handlers()
+    claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
     anim = load_animation(args.path)
     bar = null_progress if args.progress is False else TqdmProgress("encode", force=bool(args.progress))
     try:

@@ -10,6 +10,9 @@ def register(sub) -> None:
                        description="Per-frame symmetric Hausdorff distance (percent of each input "
                        "frame's bbox diagonal, pymeshlab both ways), KG and max vertex error with the "
                        "original connectivity, the same for skinning only, and the rate figures.")
+    import re
+
+    p._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?\d*:-?\d*$")  # --frames -3:
     p.add_argument("path", help="the source animation")
     p.add_argument("input", help=".sgim file")
     p.add_argument("--frames", default=None, help="frame range A:B (default all)")
@@ -83,18 +86,22 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
 
 
 def run(args) -> dict:
-    from skingim.commands.decode import parse_frames
+    from skingim.commands.decode import naming, parse_frames
     from skingim.decoder import Decoder
     from skingim.io import load_animation
+    from skingim.limits import preflight
     from skingim.progress import TqdmProgress, null_progress
 
+    with naming(args.input):
+        preflight(args.input)
     anim = load_animation(args.path)
-    with Decoder(args.input) as d:
+    with naming(args.input), Decoder(args.input) as d:
         k = d.n_frames
-    frames = parse_frames(args.frames, k)
+        frames = parse_frames(args.frames, k)
     bar = null_progress if args.no_progress else TqdmProgress("eval")
     try:
-        return {"input": str(args.input), **evaluate(anim, args.input, frames, args.samples, bar)}
+        with naming(args.input):
+            return {"input": str(args.input), **evaluate(anim, args.input, frames, args.samples, bar)}
     finally:
         if isinstance(bar, TqdmProgress):
             bar.close()

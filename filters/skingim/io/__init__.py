@@ -8,11 +8,8 @@ Every reader ends in `validate_frames`, which raises `SkingimError` naming the f
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
 import tarfile
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -25,7 +22,8 @@ from skingim.errors import FormatError, SkingimError
 from skingim.io.obj import format_obj, parse_obj
 from skingim.io.ply import format_ply, parse_ply
 
-__all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key"]
+__all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key", "check_fps",
+           "require_surface", "write_npz"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
@@ -73,7 +71,7 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
     elif lower.endswith((".glb", ".gltf")):
         from skingim.io.gltf import load_gltf
 
-        anim = load_gltf(path, fps=30.0 if fps is None else float(fps))
+        anim = load_gltf(path, fps=30.0 if fps is None else check_fps(fps, f"{path} (--fps)"))
     elif lower.endswith(".md2"):
         from skingim.io.md2 import load_md2
 
@@ -87,10 +85,34 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
     if not anim.name:
         anim.name = _stem(path)
     if fps is not None:
-        if not np.isfinite(fps) or fps <= 0:
-            raise SkingimError(f"fps must be positive, got {fps}")
-        anim.fps = float(fps)
+        anim.fps = check_fps(fps, f"{path} (--fps)")
+    anim.fps = check_fps(anim.fps, str(path))
     return anim
+
+
+def check_fps(value, where: str) -> float:
+    """A playback rate as a float: a finite positive real scalar, else SkingimError naming `where`."""
+    arr = np.asarray(value)
+    if arr.ndim != 0 or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)) \
+            or np.issubdtype(arr.dtype, np.bool_):
+        raise FormatError(f"{where}: fps must be one number, got {arr.dtype} of shape {arr.shape}")
+    fps = float(arr)
+    if not np.isfinite(fps) or fps <= 0:
+        raise SkingimError(f"{where}: fps must be a positive finite number, got {fps:g}")
+    return fps
+
+
+def require_surface(V: np.ndarray, F: np.ndarray, where: str) -> None:
+    """Refuse a mesh with no area (every triangle degenerate): a geometry image, a skinning
+    decomposition or an encoder cannot parameterize it."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if len(F) == 0:
+        raise SkingimError(f"{where}: the mesh has no faces")
+    a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    if not scale > 0 or not (a > 1e-12 * scale * scale).any():
+        raise SkingimError(f"{where}: every triangle has zero area (nothing to parameterize)")
 
 
 def _stem(path: Path) -> str:
@@ -224,7 +246,12 @@ def _load_tar(path: Path) -> Animation:
     try:
         tf = tarfile.open(path, "r:*")
     except (tarfile.TarError, OSError, EOFError) as exc:
-        raise FormatError(f"{path}: unreadable archive ({exc})") from None
+        reason = " ".join(str(exc).split()) or type(exc).__name__  # tarfile's messages span lines
+        if "could not be opened successfully" in reason:  # tarfile lists every method it tried
+            reason = "not a tar archive, plain or gzip / bzip2 / xz compressed"
+        if path.stat().st_size == 0:
+            reason = "empty file"
+        raise FormatError(f"{path}: unreadable archive ({reason})") from None
     # Read the members in archive order: seeking backwards in a gzip stream decompresses it again.
     blobs: dict[str, bytes] = {}
     with tf:
@@ -256,7 +283,7 @@ def _load_npz(path: Path) -> Animation:
                                   "(expected vertices (k,n,3), faces (m,3), fps)")
             P = np.asarray(d["vertices"], dtype=np.float64)
             F = np.asarray(d["faces"])
-            fps = float(d["fps"]) if "fps" in keys else 30.0
+            fps = check_fps(d["fps"], f"{path} (fps)") if "fps" in keys else 30.0
             rest = np.asarray(d["rest"], dtype=np.float64) if "rest" in keys else None
             skel = None
             if {"skeleton_R", "skeleton_T", "skeleton_W"} <= keys:
@@ -377,8 +404,12 @@ def save_animation(anim: Animation, path, format: str | None = None, *, precisio
     Returns
     -------
     The written path. Output goes to a temporary sibling first and is renamed when complete, so a
-    failure leaves no partial output (an existing target is replaced).
+    failure leaves no partial output. An existing file target is replaced; an existing folder target
+    is accepted only when empty or holding nothing but frame files (`skingim.outputs`), so a folder
+    of other files is never emptied.
     """
+    from skingim.outputs import FrameFolder, atomic_file, claim_frame_folder
+
     path = Path(path)
     fmt = (format or "").lower().lstrip(".")
     suffix = path.suffix.lower()
@@ -386,34 +417,35 @@ def save_animation(anim: Animation, path, format: str | None = None, *, precisio
         fmt = {".npz": "npz", ".ply": "ply"}.get(suffix, "obj")
     if fmt not in ("obj", "ply", "npz"):
         raise SkingimError(f"unknown output format {format!r} (expected obj, ply or npz)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "npz":
-        return _atomic_file(path, lambda fh: _write_npz(anim, fh))
-    if suffix in (".obj", ".ply") and anim.n_frames > 1:
+    if suffix in (".obj", ".ply") and fmt != "npz" and anim.n_frames > 1:
         raise SkingimError(f"{path}: a {anim.n_frames}-frame animation goes to a folder (or .npz), "
                            f"not one {suffix} file")
-    if suffix in (".obj", ".ply"):
-        data = format_obj(anim.P[0], anim.F, precision) if fmt == "obj" else format_ply(anim.P[0], anim.F)
-        return _atomic_file(path, lambda fh: fh.write(data))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
+    if fmt == "npz" or suffix in (".obj", ".ply"):
+        if path.is_dir():
+            raise SkingimError(f"{path}: is a folder; give a file name")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(path) as fh:
+            if fmt == "npz":
+                write_npz(anim, fh)
+            else:
+                fh.write(format_obj(anim.P[0], anim.F, precision) if fmt == "obj"
+                         else format_ply(anim.P[0], anim.F))
+        return path
+    claim_frame_folder(path)
+    with FrameFolder(path) as folder:
         width = max(4, len(str(anim.n_frames - 1)))
         for k in range(anim.n_frames):
-            target = tmp / f"frame_{k:0{width}d}.{fmt}"
             data = format_obj(anim.P[k], anim.F, precision) if fmt == "obj" else format_ply(anim.P[k], anim.F)
-            target.write_bytes(data)
+            folder.write(f"frame_{k:0{width}d}.{fmt}", data)
         if anim.rest is not None:
             data = format_obj(anim.rest, anim.F, precision) if fmt == "obj" else format_ply(anim.rest, anim.F)
             # Outside the frame folder naming: the reader takes a 'rest' stem as the rest mesh.
-            (tmp / f"rest.{fmt}").write_bytes(data)
-        _replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            folder.write(f"rest.{fmt}", data)
     return path
 
 
-def _write_npz(anim: Animation, fh) -> None:
+def write_npz(anim: Animation, fh) -> None:
+    """Write `anim` to the open binary file `fh` in the shared npz schema."""
     arrays = {
         "vertices": np.asarray(anim.P, dtype=np.float32),
         "faces": np.asarray(anim.F, dtype=np.int32),
@@ -430,26 +462,3 @@ def _write_npz(anim: Animation, fh) -> None:
         if s.rest is not None:
             arrays["skeleton_rest"] = np.asarray(s.rest, dtype=np.float64)
     np.savez_compressed(fh, **arrays)
-
-
-def _atomic_file(path: Path, write: Callable) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _replace(tmp: Path, path: Path) -> None:
-    """Rename the finished folder `tmp` onto `path`, replacing a previous file or folder."""
-    if not path.exists():
-        os.replace(tmp, path)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
-    os.replace(path, old / "x")
-    os.replace(tmp, path)
-    shutil.rmtree(old, ignore_errors=True)

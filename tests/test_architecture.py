@@ -153,7 +153,7 @@ def test_every_encoder_option_is_declared_once():
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     encode = sub.choices["encode"]
     cli = {a.dest: a.default for a in encode._actions if a.option_strings and a.dest != "help"}
-    assert set(cli) - set(defaults) == {"output", "json", "progress"}
+    assert set(cli) - set(defaults) == {"output", "force", "json", "progress"}
     assert {k: cli[k] for k in defaults} == defaults
     text = encode.format_help()
     for name in defaults:

@@ -1,7 +1,9 @@
 """The encoder's output is pinned: re-encoding the golden cases gives the committed bytes.
 
 The files were written by tests/data/golden/make_golden.py before the codec was split into
-`skingim.codec`; a refactoring that changes any byte of any member fails here. The cheapest case
+`skingim.codec` and rewritten once when the container gained its SHA-256 end record (every
+member and the manifest compared equal across that change); a refactoring that changes any byte of
+any member fails here. The cheapest case
 runs in the default suite, the others with ``-m slow``.
 """
 

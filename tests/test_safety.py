@@ -426,3 +426,33 @@ def test_memory_bombs_are_refused_with_bounded_memory(small_sgim, tmp_path):
         assert f"{name}.sgim" in lines[0] and msg in lines[0], (name, lines)
         assert mb < 300, (name, mb)
         assert not (tmp_path / f"{name}.npz").exists()
+
+
+@pytest.mark.slow  # about 30 s: the decomposition runs before the first temporary exists
+def test_sigterm_during_encode_leaves_no_temporary(tmp_path):
+    """SIGTERM while the encoder holds its temporaries (DT video, container): they are removed and
+    the output never appears (the signal becomes SystemExit, so every cleanup runs)."""
+    import signal
+    import subprocess
+    import time
+
+    from skingim.io import save_animation
+
+    d = S.twisting_cylinder(n_vertices=4000, frames=40)
+    src = tmp_path / "twist.npz"
+    save_animation(Animation(P=d["vertices"], F=d["faces"], fps=30.0), src)
+    out = tmp_path / "out"
+    out.mkdir()
+    cmd = ["encode", str(src), "-o", str(out / "c.sgim"), "--no-progress", "--bones", "4", "--width", "64"]
+    proc = subprocess.Popen([sys.executable, "-m", "skingim.cli", *cmd], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    seen = []
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and proc.poll() is None and not seen:
+        seen = [p.name for p in out.iterdir()]
+        time.sleep(0.01)
+    assert seen and proc.poll() is None, "the encoder finished before writing a temporary"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, proc.stderr.read()
+    assert list(out.iterdir()) == [], (seen, list(out.iterdir()))

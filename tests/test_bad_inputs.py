@@ -221,6 +221,7 @@ CASES = {
     "decompose_missing_folder": (lambda w, lib: _npz(w / "a.npz", lib),
                                  ["decompose", "a.npz", "--bones", "2", "-o", "no/s.json", "--no-progress"],
                                  "s.json"),
+    "decompose_zero_area": (lambda w, lib: _zero_area(w, lib), ["decompose", "flat.npz", "--bones", "2", "-o", "s.json", "--no-progress"], "flat.npz"),
     # eval
     "eval_missing_stream": (lambda w, lib: _npz(w / "a.npz", lib), ["eval", "a.npz", "nope.sgim", "--no-progress"],
                             "nope.sgim"),

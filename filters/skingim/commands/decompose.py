@@ -73,6 +73,9 @@ def run(args) -> dict:
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise SkingimError(f"{out}: the folder {out.parent} does not exist")
     anim = _load(args.path)
+    from skingim.io import require_surface
+
+    require_surface(anim.rest_pose, anim.F, str(args.path))
     if params.bones > anim.n_vertices:
         raise SkingimError(f"{args.path}: --bones {params.bones} exceeds its {anim.n_vertices} vertices")
     rest = None if args.frame0_rest else anim.rest

@@ -456,3 +456,19 @@ def test_sigterm_during_encode_leaves_no_temporary(tmp_path):
     proc.wait(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, proc.stderr.read()
     assert list(out.iterdir()) == [], (seen, list(out.iterdir()))
+
+
+def test_x265_small_frames_do_not_corrupt_the_heap():
+    """libx265 corrupted its heap (glibc abort) on 3 or more frames smaller than 64 x 64; the
+    backend now pads x265 frames to at least 64 (run in a subprocess: an abort kills the process)."""
+    import subprocess
+
+    code = ("import numpy as np\n"
+            "from skingim.video import decode_video, encode_video\n"
+            "fr = np.random.default_rng(0).random((8, 40, 40, 3))\n"
+            "out = np.stack(list(decode_video(encode_video(fr, 'x265'), 'x265', (40, 40))))\n"
+            "print(out.shape, float(np.abs(out - fr).mean()))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-500:]
+    shape, err = r.stdout.rsplit(" ", 1)
+    assert shape == "(8, 40, 40, 3)" and float(err) < 0.02

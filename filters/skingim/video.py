@@ -85,7 +85,7 @@ CODECS: dict[str, CodecSpec] = {
     "mpeg4q": CodecSpec("mpeg4q", "pyav", "mpeg4", "yuv420p", 8, "luma", 2, (1, 31), muxer="m4v",
                         min_size=16),
     "x265": CodecSpec("x265", "pyav", "libx265", "yuv444p12le", 12, "planes", 16, (0, 51),
-                      muxer="hevc", lossless_capable=True, min_size=16,
+                      muxer="hevc", lossless_capable=True, min_size=64,
                       options={"preset": "medium", "tune": "psnr"}),
     "svtav1": CodecSpec("svtav1", "pyav", "libsvtav1", "yuv420p10le", 10, "luma", 30, (1, 63),
                         muxer="ivf", min_size=64, align=8, options={"preset": "8"}),

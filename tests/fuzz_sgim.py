@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -75,8 +76,11 @@ def _decode_exit(path: Path, work: Path, target: str) -> int:
     if out.exists():
         out.unlink()
     tracemalloc.reset_peak()
-    with contextlib.redirect_stderr(io.StringIO()) as err, contextlib.redirect_stdout(io.StringIO()):
+    with contextlib.redirect_stderr(io.StringIO()) as err, contextlib.redirect_stdout(io.StringIO()), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # a warning would be a second stderr line, every time
         code = main(["decode", str(path), "-o", str(out), "--force"])
+    assert not caught, [str(w.message) for w in caught]
     EXITS[(target, code)] += 1
     peak = tracemalloc.get_traced_memory()[1]
     assert peak < PEAK_BUDGET, f"decode traced {peak >> 20} MB"

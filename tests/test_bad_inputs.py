@@ -128,6 +128,9 @@ CASES = {
     "decode_huge_height": (lambda w, lib: _rewrite_manifest(
         lib["sgim"], w / "hh.sgim", lambda m: {**m, "gim": {**m["gim"], "height": 10**7}}),
         ["decode", "hh.sgim", "-o", "out"], "hh.sgim"),
+    "decode_overflowing_scale": (lambda w, lib: _rewrite_manifest(
+        lib["sgim"], w / "big.sgim", lambda m: {**m, "model": {**m["model"], "size": [-1.7e308] * 3}}),
+        ["decode", "big.sgim", "-o", "out"], "big.sgim: manifest model.size[0] = -1.7e+308 is beyond"),
     "decode_frames_outside": (lambda w, lib: (w / "a.sgim").write_bytes(lib["sgim"]),
                               ["decode", "a.sgim", "-o", "out", "--frames", "7:9"], "a.sgim"),
     "decode_frames_garbage": (lambda w, lib: (w / "a.sgim").write_bytes(lib["sgim"]),

@@ -465,8 +465,12 @@ class ContainerReader:
 
     def _read_manifest(self):
         raw = self._read_member("manifest")
+
+        def no_constant(name):  # json.loads would take NaN / Infinity, which our writer never emits
+            raise ValueError(f"{name} is not a JSON number")
+
         try:
-            manifest = json.loads(raw.decode("utf-8"))
+            manifest = json.loads(raw.decode("utf-8"), parse_constant=no_constant)
         except (UnicodeDecodeError, ValueError) as e:
             self._fail(f"manifest is not valid JSON ({e})")
         if not isinstance(manifest, dict):

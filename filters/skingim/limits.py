@@ -69,6 +69,21 @@ class Limits:
         return cls(**kw)
 
 
+MAX_MAGNITUDE = 1e30  # any real number in a manifest or the DT scales; float32 overflows at 3.4e38
+
+
+def _floats(obj, path: str = ""):
+    """(dotted path, value) of every float in a JSON value."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _floats(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _floats(v, f"{path}[{i}]")
+    elif isinstance(obj, float):
+        yield path, obj
+
+
 def _int(m: dict, path: str, lo: int, hi: int, what: str | None = None) -> int:
     cur = m
     for key in path.split("."):
@@ -93,6 +108,10 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
     lim = limits or Limits.from_env()
     if not isinstance(m, dict):
         raise FormatError("manifest is not a JSON object")
+    for path, x in _floats(m):
+        if not abs(x) <= MAX_MAGNITUDE:
+            raise FormatError(f"manifest {path} = {x:g} is beyond +-{MAX_MAGNITUDE:g} (decoded "
+                              "positions would overflow)")
     t = lim.max_texture
     s = {"frames": _int(m, "video.frames", 1, lim.max_frames, "SKINGIM_MAX_FRAMES"),
          "bones": _int(m, "skeleton.bones", 1, lim.max_bones, "SKINGIM_MAX_BONES"),
@@ -265,6 +284,10 @@ def preflight(path, limits: Limits | None = None) -> dict:
                 if kind == "raw":
                     if r.size(name) != size:
                         raise FormatError(f"member {name!r} holds {r.size(name)} bytes, expected {size}")
+                    values = np.frombuffer(r.read(name), dtype="<f4")  # dt_scales: float32 (k, 3)
+                    if not (np.abs(values) <= MAX_MAGNITUDE).all():
+                        raise FormatError(f"member {name!r} holds values that are not finite or beyond "
+                                          f"+-{MAX_MAGNITUDE:g}")
                     continue
                 bounded_decompress(r.read(name), size, f"member {name!r}", kind, keep=False, exact=exact)
         except FormatError as exc:

@@ -62,6 +62,20 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def finite_frames(frames):
+    """The decoded frames, unchanged, refusing any coordinate that is not finite in float32 (the
+    npz and PLY outputs' type): a stream whose numbers overflow is corrupt or hostile, and a frame
+    of NaN is never written."""
+    import numpy as np
+
+    for k, V in enumerate(frames):
+        with np.errstate(over="ignore", invalid="ignore"):
+            ok = np.isfinite(np.asarray(V).astype(np.float32)).all()
+        if not ok:
+            raise SkingimError(f"frame {k} decodes to non-finite coordinates (corrupt stream)")
+        yield V
+
+
 def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
     """Stream frames into `out` through `outputs.FrameFolder` (nothing in `out` changes on failure)."""
     from skingim.io.obj import format_obj
@@ -71,7 +85,7 @@ def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
     count = 0
     width = max(4, len(str(n_frames - 1)))
     with FrameFolder(out) as folder:
-        for k, V in enumerate(frames):
+        for k, V in enumerate(finite_frames(frames)):
             data = format_obj(V, faces, 9) if fmt == "obj" else format_ply(V, faces)
             folder.write(f"frame_{k:0{width}d}.{fmt}", data)
             count += 1
@@ -108,7 +122,7 @@ def _decode(args, out: Path, fmt: str) -> dict:
         t0 = time.perf_counter()
         frames = d.frames(start, stop, dt=not args.no_dt)
         if fmt == "npz":  # one array: frames are gathered (float32, as the npz schema)
-            P = np.stack([f.astype(np.float32) for f in frames])
+            P = np.stack([f.astype(np.float32) for f in finite_frames(frames)])
             anim = Animation(P=P, F=d.faces, fps=d.fps, name=str(args.input))
             with atomic_file(out) as fh:
                 write_npz(anim, fh)

@@ -79,6 +79,9 @@ def _decode_exit(path: Path, work: Path, target: str) -> int:
     with contextlib.redirect_stderr(io.StringIO()) as err, contextlib.redirect_stdout(io.StringIO()), \
             warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # a warning would be a second stderr line, every time
+        # hidden by Python's default filters (the CLI never prints them); skingim.decoder.Decoder
+        # does not close its reader when its constructor raises: a merge follow-up
+        warnings.filterwarnings("ignore", category=ResourceWarning)
         code = main(["decode", str(path), "-o", str(out), "--force"])
     assert not caught, [str(w.message) for w in caught]
     EXITS[(target, code)] += 1

@@ -1,0 +1,274 @@
+// WebGL2 side of the player: the rest textures uploaded once, per frame only the pose row, the DT
+// frame and the correction set; one draw call (triangles or wireframe lines); transform feedback
+// reads the vertex shader's positions back.
+
+import { FIX_FRAGMENT_SHADER, FIX_VERTEX_SHADER, FRAGMENT_SHADER, VERTEX_SHADER } from './shaders.js';
+
+const METHODS = { lbs: 0, dqs: 1, orcs: 2 };
+
+function compile(gl, type, src) {
+  const s = gl.createShader(type);
+  gl.shaderSource(s, src);
+  gl.compileShader(s);
+  if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new Error(`shader: ${gl.getShaderInfoLog(s)}`);
+  return s;
+}
+
+function program(gl, vs, fs, varyings) {
+  const p = gl.createProgram();
+  gl.attachShader(p, compile(gl, gl.VERTEX_SHADER, vs));
+  gl.attachShader(p, compile(gl, gl.FRAGMENT_SHADER, fs));
+  if (varyings) gl.transformFeedbackVaryings(p, varyings, gl.SEPARATE_ATTRIBS);
+  gl.linkProgram(p);
+  if (!gl.getProgramParameter(p, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(p)}`);
+  return p;
+}
+
+function texture(gl, internal, format, type, w, h, data) {
+  const t = gl.createTexture();
+  gl.bindTexture(gl.TEXTURE_2D, t);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+  gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data);
+  return t;
+}
+
+/** Unique undirected edges of a triangle list, for the wireframe. */
+function edges(F) {
+  const seen = new Set();
+  const out = [];
+  for (let i = 0; i < F.length; i += 3) {
+    for (let e = 0; e < 3; e++) {
+      const a = F[i + e], b = F[i + ((e + 1) % 3)];
+      const key = a < b ? a * 4294967296 + b : b * 4294967296 + a;
+      if (!seen.has(key)) { seen.add(key); out.push(a, b); }
+    }
+  }
+  return Uint32Array.from(out);
+}
+
+export class Renderer {
+  constructor(canvas) {
+    const gl = canvas.getContext('webgl2', { antialias: true, preserveDrawingBuffer: true });
+    if (!gl) throw new Error('this browser has no WebGL2: the player needs it');
+    this.gl = gl;
+    this.canvas = canvas;
+    if (!gl.getExtension('EXT_color_buffer_float')) throw new Error('WebGL2 without EXT_color_buffer_float: corrections cannot be applied on the GPU');
+    this.prog = program(gl, VERTEX_SHADER, FRAGMENT_SHADER, ['v_pos']);
+    this.fixProg = program(gl, FIX_VERTEX_SHADER, FIX_FRAGMENT_SHADER);
+    this.loc = {};
+    const n = gl.getProgramParameter(this.prog, gl.ACTIVE_UNIFORMS);
+    for (let i = 0; i < n; i++) {
+      const name = gl.getActiveUniform(this.prog, i).name;
+      this.loc[name] = gl.getUniformLocation(this.prog, name);
+    }
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    this.wire = false;
+  }
+
+  /**
+   * Upload what never changes. `rest` from decoder.readRestPackage; `mesh` {texels (3 per vertex),
+   * bary (3 per vertex), faces, original}; `anim` {method, bones, video {pw, ph, maxValue} or null,
+   * fix {domain} or null}.
+   */
+  setup(rest, mesh, anim) {
+    const gl = this.gl;
+    const { W, H } = rest;
+    this.rest = rest;
+    this.mesh = mesh;
+    this.anim = anim;
+    const u16 = (data) => texture(gl, gl.RGBA16UI, gl.RGBA_INTEGER, gl.UNSIGNED_SHORT, W, H, data);
+    this.tex = {
+      mcgim: u16(rest.Q), ism: u16(rest.ism), wsm: u16(rest.wsm), cor: u16(rest.cor || new Uint16Array(W * H * 4)),
+      pose: texture(gl, gl.RGBA32F, gl.RGBA, gl.FLOAT, 4 * anim.bones, 1, null),
+      dt: anim.video
+        ? texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, anim.video.pw, 3 * anim.video.ph, null)
+        : texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, 1, 1, new Uint16Array(1)),
+    };
+    // correction target: W x H texels (texel domain) or fixW x ceil(n / fixW) (vertex domain)
+    const nOut = mesh.texels.length / 3;
+    this.nOut = nOut;
+    if (anim.fix) {
+      this.fixW = anim.fix.domain === 'texel' ? W : Math.min(4096, nOut);
+      this.fixH = anim.fix.domain === 'texel' ? H : Math.ceil(nOut / this.fixW);
+    } else {
+      this.fixW = 1;
+      this.fixH = 1;
+    }
+    this.tex.fix = texture(gl, gl.RGBA32F, gl.RGBA, gl.FLOAT, this.fixW, this.fixH, null);
+    this.fixFB = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fixFB);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.tex.fix, 0);
+    if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) throw new Error('float correction target unsupported');
+    gl.clearColor(0, 0, 0, 0);
+    gl.clear(gl.COLOR_BUFFER_BIT);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    // vertex arrays
+    this.vao = gl.createVertexArray();
+    gl.bindVertexArray(this.vao);
+    const buf = (data, loc, size, isInt) => {
+      const b = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, b);
+      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+      gl.enableVertexAttribArray(loc);
+      if (isInt) gl.vertexAttribIPointer(loc, size, gl.INT, 0, 0);
+      else gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
+    };
+    buf(mesh.texels, gl.getAttribLocation(this.prog, 'a_texel'), 3, true);
+    buf(mesh.bary, gl.getAttribLocation(this.prog, 'a_bary'), 3, false);
+    this.triBuf = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, mesh.faces, gl.STATIC_DRAW);
+    this.nTri = mesh.faces.length;
+    gl.bindVertexArray(null);
+    this.lineVao = gl.createVertexArray();
+    gl.bindVertexArray(this.lineVao);
+    buf(mesh.texels, gl.getAttribLocation(this.prog, 'a_texel'), 3, true);
+    buf(mesh.bary, gl.getAttribLocation(this.prog, 'a_bary'), 3, false);
+    const E = edges(mesh.faces);
+    const eb = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, eb);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, E, gl.STATIC_DRAW);
+    this.nLines = E.length;
+    gl.bindVertexArray(null);
+    // correction points: ids and values of one frame
+    this.fixVao = gl.createVertexArray();
+    gl.bindVertexArray(this.fixVao);
+    const cap = 1024;
+    this.fixCap = cap;
+    this.fixIdBuf = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.fixIdBuf);
+    gl.bufferData(gl.ARRAY_BUFFER, cap * 4, gl.DYNAMIC_DRAW);
+    let loc = gl.getAttribLocation(this.fixProg, 'a_id');
+    gl.enableVertexAttribArray(loc);
+    gl.vertexAttribIPointer(loc, 1, gl.INT, 0, 0);
+    this.fixValBuf = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.fixValBuf);
+    gl.bufferData(gl.ARRAY_BUFFER, cap * 12, gl.DYNAMIC_DRAW);
+    loc = gl.getAttribLocation(this.fixProg, 'a_value');
+    gl.enableVertexAttribArray(loc);
+    gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 0, 0);
+    gl.bindVertexArray(null);
+    this.fixCount = 0;
+    // transform feedback target
+    this.tfBuf = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.tfBuf);
+    gl.bufferData(gl.ARRAY_BUFFER, nOut * 12, gl.STREAM_READ);
+    gl.bindBuffer(gl.ARRAY_BUFFER, null);
+    this.tf = gl.createTransformFeedback();
+    gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, this.tf);
+    gl.bindBufferBase(gl.TRANSFORM_FEEDBACK_BUFFER, 0, this.tfBuf);
+    gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, null);
+    gl.bindBuffer(gl.ARRAY_BUFFER, null);
+    // static uniforms
+    gl.useProgram(this.prog);
+    const L = this.loc;
+    gl.uniform1i(L.u_W, W);
+    gl.uniform1i(L.u_mapBits, rest.mapBits);
+    gl.uniform1i(L.u_method, METHODS[anim.method]);
+    gl.uniform1i(L.u_useDT, anim.video ? 1 : 0);
+    gl.uniform1i(L.u_dtPH, anim.video ? anim.video.ph : 0);
+    gl.uniform1f(L.u_dtMax, anim.video ? anim.video.maxValue : 1);
+    gl.uniform1i(L.u_fixDomain, anim.fix ? (anim.fix.domain === 'texel' ? 1 : 2) : 0);
+    gl.uniform1i(L.u_fixW, this.fixW);
+    gl.uniform1i(L.u_original, mesh.original ? 1 : 0);
+    gl.uniform3fv(L.u_offset, rest.offset);
+    gl.uniform3fv(L.u_size, rest.size);
+    const units = ['mcgim', 'ism', 'wsm', 'cor', 'dt', 'pose', 'fix'];
+    units.forEach((name, i) => gl.uniform1i(L[`u_${name}`], i));
+    this.units = units;
+  }
+
+  /** Per-frame upload: the pose row (4 texels per bone), the DT frame, the correction set. */
+  uploadFrame(pose, dtFrame, scale, fix) {
+    const gl = this.gl;
+    gl.bindTexture(gl.TEXTURE_2D, this.tex.pose);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, 4 * this.anim.bones, 1, gl.RGBA, gl.FLOAT, pose);
+    if (dtFrame) {
+      gl.bindTexture(gl.TEXTURE_2D, this.tex.dt);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, this.anim.video.pw, 3 * this.anim.video.ph, gl.RED_INTEGER, gl.UNSIGNED_SHORT, dtFrame);
+    }
+    gl.useProgram(this.prog);
+    gl.uniform3fv(this.loc.u_dtScale, scale);
+    if (this.anim.fix) {
+      gl.bindFramebuffer(gl.FRAMEBUFFER, this.fixFB);
+      gl.viewport(0, 0, this.fixW, this.fixH);
+      gl.disable(gl.DEPTH_TEST);
+      gl.clearColor(0, 0, 0, 0);
+      gl.clear(gl.COLOR_BUFFER_BIT);
+      if (fix.ids.length > this.fixCap) { // grow the point buffers
+        this.fixCap = 2 * fix.ids.length;
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.fixIdBuf);
+        gl.bufferData(gl.ARRAY_BUFFER, this.fixCap * 4, gl.DYNAMIC_DRAW);
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.fixValBuf);
+        gl.bufferData(gl.ARRAY_BUFFER, this.fixCap * 12, gl.DYNAMIC_DRAW);
+      }
+      if (fix.ids.length) {
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.fixIdBuf);
+        gl.bufferSubData(gl.ARRAY_BUFFER, 0, fix.ids);
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.fixValBuf);
+        gl.bufferSubData(gl.ARRAY_BUFFER, 0, fix.values);
+        gl.useProgram(this.fixProg);
+        gl.uniform1i(gl.getUniformLocation(this.fixProg, 'u_w'), this.fixW);
+        gl.uniform2i(gl.getUniformLocation(this.fixProg, 'u_size'), this.fixW, this.fixH);
+        gl.bindVertexArray(this.fixVao);
+        gl.drawArrays(gl.POINTS, 0, fix.ids.length);
+        gl.bindVertexArray(null);
+      }
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    }
+  }
+
+  bindAll() {
+    const gl = this.gl;
+    gl.useProgram(this.prog);
+    this.units.forEach((name, i) => {
+      gl.activeTexture(gl.TEXTURE0 + i);
+      gl.bindTexture(gl.TEXTURE_2D, this.tex[name]);
+    });
+    gl.activeTexture(gl.TEXTURE0);
+  }
+
+  draw(mvp, light) {
+    const gl = this.gl;
+    const c = this.canvas;
+    gl.viewport(0, 0, c.width, c.height);
+    gl.clearColor(0.93, 0.94, 0.96, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    gl.enable(gl.DEPTH_TEST);
+    this.bindAll();
+    gl.uniformMatrix4fv(this.loc.u_mvp, false, mvp);
+    gl.uniform3fv(this.loc.u_light, light);
+    gl.uniform1i(this.loc.u_wire, this.wire ? 1 : 0);
+    if (this.wire) {
+      gl.bindVertexArray(this.lineVao);
+      gl.drawElements(gl.LINES, this.nLines, gl.UNSIGNED_INT, 0);
+    } else {
+      gl.bindVertexArray(this.vao);
+      gl.drawElements(gl.TRIANGLES, this.nTri, gl.UNSIGNED_INT, 0);
+    }
+    gl.bindVertexArray(null);
+  }
+
+  /** Positions the vertex shader computes for the uploaded frame: Float32Array (3 n). */
+  readback() {
+    const gl = this.gl;
+    this.bindAll();
+    gl.enable(gl.RASTERIZER_DISCARD);
+    gl.bindVertexArray(this.vao);
+    gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, this.tf);
+    gl.beginTransformFeedback(gl.POINTS);
+    gl.drawArrays(gl.POINTS, 0, this.nOut);
+    gl.endTransformFeedback();
+    gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, null);
+    gl.bindVertexArray(null);
+    gl.disable(gl.RASTERIZER_DISCARD);
+    const out = new Float32Array(3 * this.nOut);
+    gl.bindBuffer(gl.COPY_READ_BUFFER, this.tfBuf);
+    gl.getBufferSubData(gl.COPY_READ_BUFFER, 0, out);
+    gl.bindBuffer(gl.COPY_READ_BUFFER, null);
+    return out;
+  }
+}

@@ -1,0 +1,157 @@
+// GLSL of the player: Algorithm 1 per vertex. A texel's position is its 16-bit rest position
+// (MCGIM) skinned by its 4 bones (ISM / WSM, LBS / DQS / ORCS with the centers texture), plus the
+// frame's DT value (D - 0.5) * 2 s_k, plus its closed-loop correction; an output vertex of
+// connectivity "original" is the fixed combination of three such texels (vertex map), plus its
+// own correction. The same program draws the mesh and, with transform feedback, reads back the
+// positions it computed (v_pos) for the tests.
+
+import { MAPS_GLSL } from './maps.js';
+
+export const VERTEX_SHADER = `#version 300 es
+precision highp float;
+precision highp int;
+precision highp usampler2D;
+precision highp sampler2D;
+
+uniform usampler2D u_mcgim;   // W x H RGBA16UI: 16-bit rest positions, alpha = valid
+uniform usampler2D u_ism;     // W x H RGBA16UI: index skinning map
+uniform usampler2D u_wsm;     // W x H RGBA16UI: weight skinning map
+uniform usampler2D u_cor;     // W x H RGBA16UI: ORCS centers (16-bit, same box)
+uniform usampler2D u_dt;      // pw x 3 ph R16UI: the frame's DT, x / y / z planes stacked
+uniform sampler2D u_pose;     // 4 b x 1 RGBA32F: rows [R | T] and the quaternion (w, x, y, z) of each bone
+uniform sampler2D u_fix;      // RGBA32F corrections: W x H (texel domain) or u_fixW wide (vertex domain)
+uniform int u_W;
+uniform int u_method;         // 0 lbs, 1 dqs, 2 orcs
+uniform int u_useDT;
+uniform int u_dtPH;
+uniform float u_dtMax;
+uniform vec3 u_dtScale;       // s_k of the frame
+uniform int u_fixDomain;      // 0 none, 1 texel, 2 vertex
+uniform int u_fixW;
+uniform int u_original;       // 1: three texels and coefficients per vertex
+uniform vec3 u_offset;
+uniform vec3 u_size;
+uniform mat4 u_mvp;
+
+in ivec3 a_texel;             // linear texel indices y * W + x
+in vec3 a_bary;
+
+out vec3 v_pos;
+${MAPS_GLSL}
+vec4 poseRow(int bone, int r) { return texelFetch(u_pose, ivec2(4 * bone + r, 0), 0); }
+
+vec4 qmul(vec4 a, vec4 b) {
+  return vec4(a.x * b.x - dot(a.yzw, b.yzw), a.x * b.yzw + b.x * a.yzw + cross(a.yzw, b.yzw));
+}
+vec3 qrot(vec4 q, vec3 v) {
+  vec3 t = 2.0 * cross(q.yzw, v);
+  return v + q.x * t + cross(q.yzw, t);
+}
+vec3 blendAffine(ivec4 idx, vec4 w, vec3 X) {
+  vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
+  for (int i = 0; i < 4; i++) {
+    r0 += w[i] * poseRow(idx[i], 0);
+    r1 += w[i] * poseRow(idx[i], 1);
+    r2 += w[i] * poseRow(idx[i], 2);
+  }
+  return vec3(dot(r0.xyz, X) + r0.w, dot(r1.xyz, X) + r1.w, dot(r2.xyz, X) + r2.w);
+}
+
+vec3 texelPosition(int t) {
+  ivec2 p = ivec2(t % u_W, t / u_W);
+  vec3 X = vec3(texelFetch(u_mcgim, p, 0).rgb) / 65535.0 * u_size + u_offset;
+  ivec4 idx = ismIndices(texelFetch(u_ism, p, 0));
+  vec4 w = wsmWeights(texelFetch(u_wsm, p, 0));
+  vec3 s;
+  if (u_method == 0) {
+    s = blendAffine(idx, w, X);
+  } else if (u_method == 1) {
+    int dom = 0;                       // the dominant (largest-weight) bone sets the hemisphere
+    for (int i = 1; i < 4; i++) if (w[i] > w[dom]) dom = i;
+    vec4 qd = poseRow(idx[dom], 3);
+    vec4 b0 = vec4(0.0), be = vec4(0.0);
+    for (int i = 0; i < 4; i++) {
+      vec4 q = poseRow(idx[i], 3);
+      vec3 T = vec3(poseRow(idx[i], 0).w, poseRow(idx[i], 1).w, poseRow(idx[i], 2).w);
+      vec4 qe = 0.5 * qmul(vec4(0.0, T), q);
+      float sw = dot(q, qd) < 0.0 ? -w[i] : w[i];
+      b0 += sw * q;
+      be += sw * qe;
+    }
+    float n = max(length(b0), 1e-30);
+    b0 /= n;
+    be /= n;
+    vec4 c = vec4(b0.x, -b0.yzw);
+    s = qrot(b0, X) + 2.0 * qmul(be, c).yzw;
+  } else {
+    vec3 C = vec3(texelFetch(u_cor, p, 0).rgb) / 65535.0 * u_size + u_offset;
+    vec4 q0 = poseRow(idx[0], 3);
+    vec4 qb = vec4(0.0);
+    for (int i = 0; i < 4; i++) {
+      vec4 q = poseRow(idx[i], 3);
+      qb += (dot(q, q0) < 0.0 ? -w[i] : w[i]) * q;
+    }
+    qb /= max(length(qb), 1e-30);
+    s = qrot(qb, X - C) + blendAffine(idx, w, C);
+  }
+  if (u_useDT == 1) {
+    vec3 D = vec3(float(texelFetch(u_dt, ivec2(p.x, p.y), 0).r),
+                  float(texelFetch(u_dt, ivec2(p.x, p.y + u_dtPH), 0).r),
+                  float(texelFetch(u_dt, ivec2(p.x, p.y + 2 * u_dtPH), 0).r)) / u_dtMax;
+    s += (D - 0.5) * (2.0 * u_dtScale);
+  }
+  if (u_fixDomain == 1) s += texelFetch(u_fix, p, 0).xyz;
+  return s;
+}
+
+void main() {
+  vec3 P;
+  if (u_original == 1) {
+    P = a_bary.x * texelPosition(a_texel.x);
+    if (a_bary.y != 0.0) P += a_bary.y * texelPosition(a_texel.y);
+    if (a_bary.z != 0.0) P += a_bary.z * texelPosition(a_texel.z);
+  } else {
+    P = texelPosition(a_texel.x);
+  }
+  if (u_fixDomain == 2) P += texelFetch(u_fix, ivec2(gl_VertexID % u_fixW, gl_VertexID / u_fixW), 0).xyz;
+  v_pos = P;
+  gl_Position = u_mvp * vec4(P, 1.0);
+}
+`;
+
+export const FRAGMENT_SHADER = `#version 300 es
+precision highp float;
+in vec3 v_pos;
+uniform int u_wire;
+uniform vec3 u_light;
+out vec4 color;
+void main() {
+  if (u_wire == 1) { color = vec4(0.08, 0.1, 0.14, 1.0); return; }
+  vec3 n = normalize(cross(dFdx(v_pos), dFdy(v_pos)));
+  float d = abs(dot(n, u_light));
+  color = vec4(vec3(0.25, 0.27, 0.3) + d * vec3(0.62, 0.55, 0.45), 1.0);
+}
+`;
+
+// Scatter of one frame's correction set into the correction texture: one point per corrected id.
+export const FIX_VERTEX_SHADER = `#version 300 es
+precision highp float;
+in int a_id;
+in vec3 a_value;
+uniform int u_w;
+uniform ivec2 u_size;
+out vec3 v_value;
+void main() {
+  vec2 p = (vec2(float(a_id % u_w), float(a_id / u_w)) + 0.5) / vec2(u_size);
+  gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+  gl_PointSize = 1.0;
+  v_value = a_value;
+}
+`;
+
+export const FIX_FRAGMENT_SHADER = `#version 300 es
+precision highp float;
+in vec3 v_value;
+out vec4 color;
+void main() { color = vec4(v_value, 0.0); }
+`;

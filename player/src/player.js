@@ -274,6 +274,14 @@ class Player {
     this.api.setFrame = (f) => this.showFrame(f);
     this.api.bench = (n) => this.bench(n);
     this.api.pause = () => this.play(false);
+    this.api.renderReference = (positions) => {
+      this.play(false);
+      const { mvp, eye } = this.mvp();
+      const l = eye.map((v, a) => v - this.center[a]);
+      const n = Math.hypot(...l);
+      this.renderer.drawReference(Float32Array.from(positions), mvp, l.map((v) => v / n));
+    };
+    this.api.snapshot = () => this.canvas.toDataURL('image/png');
   }
 
   // ----------------------------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 // frame and the correction set; one draw call (triangles or wireframe lines); transform feedback
 // reads the vertex shader's positions back.
 
-import { FIX_FRAGMENT_SHADER, FIX_VERTEX_SHADER, FRAGMENT_SHADER, VERTEX_SHADER } from './shaders.js';
+import { FIX_FRAGMENT_SHADER, FIX_VERTEX_SHADER, FRAGMENT_SHADER, REF_VERTEX_SHADER, VERTEX_SHADER } from './shaders.js';
 
 const METHODS = { lbs: 0, dqs: 1, orcs: 2 };
 
@@ -249,6 +249,38 @@ export class Renderer {
       gl.bindVertexArray(this.vao);
       gl.drawElements(gl.TRIANGLES, this.nTri, gl.UNSIGNED_INT, 0);
     }
+    gl.bindVertexArray(null);
+  }
+
+  /** Draw given positions (Float32Array 3 n, output vertex order) with the same faces and shading. */
+  drawReference(positions, mvp, light) {
+    const gl = this.gl;
+    if (!this.refProg) {
+      this.refProg = program(gl, REF_VERTEX_SHADER, FRAGMENT_SHADER);
+      this.refVao = gl.createVertexArray();
+      gl.bindVertexArray(this.refVao);
+      this.refBuf = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, this.refBuf);
+      const loc = gl.getAttribLocation(this.refProg, 'a_pos');
+      gl.enableVertexAttribArray(loc);
+      gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 0, 0);
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf);
+      gl.bindVertexArray(null);
+    }
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.refBuf);
+    gl.bufferData(gl.ARRAY_BUFFER, positions, gl.STREAM_DRAW);
+    gl.bindBuffer(gl.ARRAY_BUFFER, null);
+    const c = this.canvas;
+    gl.viewport(0, 0, c.width, c.height);
+    gl.clearColor(0.93, 0.94, 0.96, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    gl.enable(gl.DEPTH_TEST);
+    gl.useProgram(this.refProg);
+    gl.uniformMatrix4fv(gl.getUniformLocation(this.refProg, 'u_mvp'), false, mvp);
+    gl.uniform3fv(gl.getUniformLocation(this.refProg, 'u_light'), light);
+    gl.uniform1i(gl.getUniformLocation(this.refProg, 'u_wire'), 0);
+    gl.bindVertexArray(this.refVao);
+    gl.drawElements(gl.TRIANGLES, this.nTri, gl.UNSIGNED_INT, 0);
     gl.bindVertexArray(null);
   }
 

@@ -155,3 +155,13 @@ in vec3 v_value;
 out vec4 color;
 void main() { color = vec4(v_value, 0.0); }
 `;
+
+// Reference drawing (tests): positions computed elsewhere (the Python decoder), same camera and
+// shading, so that a screenshot of the GPU decode can be compared with one of the CPU decode.
+export const REF_VERTEX_SHADER = `#version 300 es
+precision highp float;
+in vec3 a_pos;
+uniform mat4 u_mvp;
+out vec3 v_pos;
+void main() { v_pos = a_pos; gl_Position = u_mvp * vec4(a_pos, 1.0); }
+`;

@@ -1,0 +1,275 @@
+"""The browser player (player/, `skingim view`) in headless Chromium with software WebGL.
+
+Clips of 12 frames of horse_gallop and elastic_cow are encoded with the CLI, with both
+connectivities (and, beyond the defaults, DT video on with ORCS and DQS skinning, so that every
+shader path and the WebCodecs video path run). The page decodes each file in JavaScript and runs
+Algorithm 1 in the vertex shader; the positions it computed (read back with transform feedback)
+must match `skingim.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
+must match a rendering of the Python-decoded positions with the same camera. Broken files must
+show a message in the page.
+
+Needs Debian's `chromium` and `chromium-driver` and the `selenium` package (`make setup` installs
+them); the tests skip with the reason otherwise.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.player
+
+ROOT = Path(__file__).resolve().parents[1]
+DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+FRAMES = 12
+TOL = 1e-4  # of the bounding-box diagonal
+
+try:
+    import selenium  # noqa: F401
+    HAVE_SELENIUM = True
+except ImportError:
+    HAVE_SELENIUM = False
+
+needs_browser = pytest.mark.skipif(
+    not (CHROMIUM and DRIVER and HAVE_SELENIUM),
+    reason="needs Debian's chromium and chromium-driver and the selenium package (make setup)")
+
+# name -> (dataset, extra encode arguments)
+CASES = {
+    "horse_original": ("horse_gallop", ["--connectivity", "original"]),
+    "horse_gim": ("horse_gallop", ["--connectivity", "gim"]),
+    "cow_original": ("elastic_cow", ["--connectivity", "original"]),
+    "cow_gim": ("elastic_cow", ["--connectivity", "gim"]),
+    "horse_gim_orcs_dt": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
+                                           "--bones", "16"]),
+    "cow_original_dqs_dt": ("elastic_cow", ["--connectivity", "original", "--skinning", "dqs", "--dt", "on",
+                                            "--bones", "16"]),
+}
+
+
+def _skingim(*args, check=True):
+    return subprocess.run([sys.executable, "-m", "skingim.cli", *args], capture_output=True, text=True,
+                          check=check, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def encoded(tmp_path_factory):
+    """Encode each case once: name -> .sgim path."""
+    out = tmp_path_factory.mktemp("player")
+    clips = {}
+    for ds in {d for d, _ in CASES.values()}:
+        src = DATASETS / ds / "anim.npz"
+        if not src.is_file():
+            pytest.skip(f"dataset {src} is missing")
+        a = np.load(src)
+        clip = out / f"{ds}{FRAMES}.npz"
+        np.savez(clip, vertices=a["vertices"][:FRAMES], faces=a["faces"], fps=a["fps"])
+        clips[ds] = clip
+    files = {}
+    for name, (ds, extra) in CASES.items():
+        path = out / f"{name}.sgim"
+        _skingim("encode", str(clips[ds]), "-o", str(path), "--no-progress", "--json", *extra)
+        files[name] = path
+    return files
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=960,720",
+              "--hide-scrollbars"):
+        opts.add_argument(a)
+    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    drv.set_script_timeout(120)
+    yield drv
+    drv.quit()
+
+
+def _open(browser, path, timeout=90.0) -> dict:
+    """Serve `path` with skingim.commands.view, load it, wait for ready or error."""
+    from skingim.commands.view import serve
+
+    server, url = serve(path, 0)
+    browser._skingim_server = server
+    browser.get(url + "&autoplay=0")
+    t0 = time.time()
+    state = None
+    while time.time() - t0 < timeout:
+        state = browser.execute_script("return window.skingim ? window.skingim.state : null")
+        if state in ("ready", "error"):
+            break
+        time.sleep(0.1)
+    api = browser.execute_script("return {state: window.skingim.state, error: window.skingim.error, "
+                                 "stats: window.skingim.stats}")
+    api["message"] = browser.execute_script(
+        "const m = document.getElementById('message'); return m.hidden ? '' : m.textContent")
+    return api
+
+
+def _close(browser):
+    server = getattr(browser, "_skingim_server", None)
+    if server is not None:
+        server.shutdown()
+        server.server_close()
+        browser._skingim_server = None
+
+
+def _snapshot(browser) -> np.ndarray:
+    import cv2
+
+    url = browser.execute_script("return window.skingim.snapshot()")
+    data = base64.b64decode(url.split(",", 1)[1])
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).astype(np.int16)
+
+
+@needs_browser
+@pytest.mark.parametrize("name", list(CASES))
+def test_vertex_shader_matches_python_decoder(browser, encoded, name):
+    from skingim.decoder import Decoder
+
+    path = encoded[name]
+    api = _open(browser, path)
+    try:
+        assert api["state"] == "ready", api
+        with Decoder(path) as d:
+            ref = list(d.frames())
+            n = d.n_vertices
+            assert api["stats"]["vertices"] == n
+            assert api["stats"]["connectivity"] == d.connectivity
+        worst = 0.0
+        for f in (0, 5, FRAMES - 1):
+            js = np.asarray(browser.execute_script(f"return window.skingim.readback({f})"), dtype=np.float64)
+            assert js.shape == (3 * n,)
+            P = ref[f]
+            diag = float(np.linalg.norm(P.max(0) - P.min(0)))
+            err = float(np.abs(js.reshape(n, 3) - P).max()) / diag
+            worst = max(worst, err)
+            assert err <= TOL, f"{name} frame {f}: max error {err:.3g} of the diagonal"
+        sys.stderr.write(f"player {name}: max readback error {worst:.3g} of the diagonal\n")
+        # the frames differ from each other, so the comparison is not passing on a static mesh
+        assert np.abs(ref[0] - ref[FRAMES - 1]).max() > 100 * TOL * diag
+        # screenshot of the GPU decode against a rendering of the Python decode (same camera)
+        browser.execute_script("window.skingim.setFrame(5)")
+        gpu = _snapshot(browser)
+        browser.execute_script("window.skingim.renderReference(arguments[0])", ref[5].ravel().tolist())
+        cpu = _snapshot(browser)
+        background = np.array([245, 240, 237])  # BGR of the clear colour (0.93, 0.94, 0.96)
+        covered = (np.abs(gpu - background).max(axis=2) > 12).mean()
+        assert covered > 0.03, f"{name}: the mesh covers only {covered:.1%} of the canvas"
+        diff = np.abs(gpu - cpu).max(axis=2)
+        sys.stderr.write(f"player {name}: screenshot vs reference mean {diff.mean():.3f}, "
+                         f"{(diff > 40).mean():.4%} pixels off by > 40, mesh covers {covered:.1%}\n")
+        assert diff.mean() < 1.0 and (diff > 40).mean() < 0.002, \
+            f"{name}: screenshot differs from the reference render (mean {diff.mean():.2f})"
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_frame_rate_and_cpu_time(browser, encoded):
+    """The page's own measurements on horse_gallop (connectivity original, the default)."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        bench = browser.execute_script("return window.skingim.bench(120)")
+        stats = browser.execute_script("return window.skingim.stats")
+        sys.stderr.write("player measurements: " + json.dumps({"bench": bench, "stats": stats}) + "\n")
+        assert bench["fps"] > 1.0
+        # the JS work per frame is a few uploads and draw calls; the target is < 2 ms, the bound here
+        # leaves room for a loaded CI machine
+        assert bench["cpuMsMedian"] < 10.0, bench
+    finally:
+        _close(browser)
+
+
+@needs_browser
+@pytest.mark.parametrize("damage,expect", [
+    ("truncate", "truncated"),
+    ("flip", "checksum"),
+    ("text", "not a .sgim file"),
+])
+def test_broken_file_shows_a_message(browser, encoded, tmp_path, damage, expect):
+    data = bytearray(encoded["horse_original"].read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) * 2 // 3]
+    elif damage == "flip":
+        data[len(data) // 2] ^= 0x40
+    else:
+        data = bytearray(b"solid horse\nendsolid\n")
+    bad = tmp_path / f"{damage}.sgim"
+    bad.write_bytes(bytes(data))
+    api = _open(browser, bad)
+    try:
+        assert api["state"] == "error"
+        assert expect in api["message"] and bad.name in api["message"], api
+        # the same file is refused by the Python reader too
+        r = _skingim("info", str(bad), check=False)
+        assert r.returncode == 2
+    finally:
+        _close(browser)
+
+
+def test_view_serves_the_player_and_byte_ranges(encoded_small):
+    """`skingim view --no-browser --port 0` prints the address; the file is served with Range."""
+    proc = subprocess.Popen([sys.executable, "-m", "skingim.cli", "view", str(encoded_small), "--port", "0",
+                             "--no-browser"], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        line = proc.stdout.readline()
+        assert "http://127.0.0.1:" in line, line
+        url = line.split(" at ", 1)[1].split()[0]
+        base = url.split("/?", 1)[0]
+        media = urllib.request.unquote(url.split("file=", 1)[1])
+        page = urllib.request.urlopen(url, timeout=10).read().decode()
+        assert "src/player.js" in page
+        js = urllib.request.urlopen(base + "/src/player.js", timeout=10)
+        assert js.headers["Content-Type"].startswith("text/javascript")
+        whole = encoded_small.read_bytes()
+        req = urllib.request.Request(base + media, headers={"Range": "bytes=8-27"})
+        with urllib.request.urlopen(req, timeout=10) as r:
+            assert r.status == 206
+            assert r.headers["Content-Range"] == f"bytes 8-27/{len(whole)}"
+            assert r.read() == whole[8:28]
+        req = urllib.request.Request(base + media, headers={"Range": "bytes=-20"})
+        with urllib.request.urlopen(req, timeout=10) as r:
+            assert r.read() == whole[-20:]
+        assert urllib.request.urlopen(base + media, timeout=10).read() == whole
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(base + "/../../etc/passwd", timeout=10)
+        assert e.value.code == 404
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def test_view_missing_file_is_one_line_error(tmp_path):
+    r = _skingim("view", str(tmp_path / "nope.sgim"), "--no-browser", check=False)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "nope.sgim" in r.stderr
+
+
+@pytest.fixture
+def encoded_small(tmp_path):
+    """A real container written by ContainerWriter (no encode needed for the server test)."""
+    from skingim.container import ContainerWriter
+
+    path = tmp_path / "small.sgim"
+    with ContainerWriter(path, {"members": ["a"]}) as w:
+        w.add("a", bytes(range(256)) * 4)
+    return path

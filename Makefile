@@ -9,7 +9,7 @@ export SKINGIM_DATASETS ?= $(SHARED)
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
-	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev
+	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver
 
 setup: system-deps
 	$(PY) -m venv $(VENV)

@@ -24,6 +24,9 @@ export function crc32(bytes, value = 0) {
 
 let xzModule = null;
 
+/** Time spent in xz decompression and bytes in/out, for the page's measurements. */
+export const xzStats = { ms: 0, calls: 0, bytesIn: 0, bytesOut: 0 };
+
 /** Decompress one .xz stream (Uint8Array) -> Uint8Array; a corrupt stream is a FormatError. */
 export async function unxz(data, what) {
   if (!xzModule) {
@@ -31,9 +34,15 @@ export async function unxz(data, what) {
     xzModule = globalThis['xz-decompress'];
     if (!xzModule) throw new Error('vendor/xz-decompress.min.js did not load');
   }
+  const t0 = performance.now();
   try {
     const stream = new xzModule.XzReadableStream(new Response(data).body);
-    return new Uint8Array(await new Response(stream).arrayBuffer());
+    const out = new Uint8Array(await new Response(stream).arrayBuffer());
+    xzStats.ms += performance.now() - t0;
+    xzStats.calls++;
+    xzStats.bytesIn += data.length;
+    xzStats.bytesOut += out.length;
+    return out;
   } catch (exc) {
     throw new FormatError(`${what} is corrupt: ${exc.message}`);
   }

@@ -11,14 +11,19 @@ import { loadScript, playerURL } from './vendor.js';
 const BARY_STEP = 16;
 const BARY_ZERO = 8;
 let dracoPromise = null;
+/** Time of the Draco decode and of loading its module (once per page), for the measurements. */
+export const dracoStats = { ms: 0, loadMs: 0 };
 
 function draco() {
   if (!dracoPromise) {
     dracoPromise = (async () => {
+      const t0 = performance.now();
       await loadScript('vendor/draco_decoder.js');
       const wasm = await (await fetch(playerURL('vendor/draco_decoder.wasm'))).arrayBuffer();
       // eslint-disable-next-line no-undef
-      return await new Promise((resolve) => DracoDecoderModule({ wasmBinary: wasm }).then((m) => resolve(m)));
+      const mod = await new Promise((resolve) => DracoDecoderModule({ wasmBinary: wasm }).then((m) => resolve(m)));
+      dracoStats.loadMs = performance.now() - t0;
+      return mod;
     })();
   }
   return dracoPromise;
@@ -26,6 +31,7 @@ function draco() {
 
 async function dracoDecode(data, n, m) {
   const D = await draco();
+  const t0 = performance.now();
   const dec = new D.Decoder();
   const buf = new D.DecoderBuffer();
   const mesh = new D.Mesh();
@@ -58,6 +64,7 @@ async function dracoDecode(data, n, m) {
       if (Fd[i] >= n) throw new FormatError('faces member refers to vertices outside the mesh');
       F[i] = order[Fd[i]];
     }
+    dracoStats.ms = performance.now() - t0;
     return { faces: F, order };
   } finally {
     D.destroy(mesh);

@@ -6,7 +6,8 @@
 // For tests and measurements the page exposes `window.skingim` (state, error, stats, and
 // `readback(frame)`: the positions the vertex shader computed for that frame).
 
-import { decodeFaces, decodeVertexMap } from './connectivity.js';
+import { xzStats } from './bytes.js';
+import { decodeFaces, decodeVertexMap, dracoStats } from './connectivity.js';
 import { ContainerParser } from './container.js';
 import { decodeFixes, FORMAT, FORMAT_VERSION, get, gimFaces, readRestPackage } from './decoder.js';
 import { FormatError, UnsupportedError } from './errors.js';
@@ -92,6 +93,11 @@ class Player {
       st.readyMs = performance.now() - t0;
       st.restPackageMs = this.restMs;
       st.videoDecodeMs = this.video ? this.video.decodeMs : 0;
+      st.xzMs = xzStats.ms;
+      st.xzBytesIn = xzStats.bytesIn;
+      st.xzBytesOut = xzStats.bytesOut;
+      st.dracoMs = dracoStats.ms;
+      st.dracoLoadMs = dracoStats.loadMs;
       this.ready();
     } catch (err) {
       this.fail(err instanceof FormatError || err instanceof UnsupportedError ? err : err);
@@ -107,6 +113,7 @@ class Player {
     this.scales = null;
     this.fixes = null;
     this.cpuMs = [];
+    Object.assign(xzStats, { ms: 0, calls: 0, bytesIn: 0, bytesOut: 0 });
     this.api.state = 'idle';
     this.api.error = null;
     this.api.stats = {};
@@ -216,11 +223,14 @@ class Player {
       this.nOut = mesh.texels.length / 3;
       const fx = m.stream.dt_fix;
       if (fx && !['texel', 'vertex'].includes(fx.domain || 'texel')) throw new FormatError(`unknown correction domain ${fx.domain}`);
+      const ts = performance.now();
+      this.setupDone = () => { this.api.stats.gpuSetupMs = performance.now() - ts; };
       this.renderer.setup(rest, mesh, {
         method: m.skinning.method, bones: b,
         video: this.video ? { pw: this.video.pw, ph: this.video.ph, maxValue: this.video.maxValue } : null,
         fix: fx ? { domain: fx.domain || 'texel' } : null,
       });
+      this.setupDone();
       this.restMs = performance.now() - t0;
     } catch (err) {
       throw this.wrap(err);

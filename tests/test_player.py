@@ -131,10 +131,10 @@ def _close(browser):
         browser._skingim_server = None
 
 
-def _snapshot(browser) -> np.ndarray:
+def _snapshot(browser, script="return window.skingim.snapshot()", *args) -> np.ndarray:
     import cv2
 
-    url = browser.execute_script("return window.skingim.snapshot()")
+    url = browser.execute_script(script, *args)
     data = base64.b64decode(url.split(",", 1)[1])
     return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).astype(np.int16)
 
@@ -168,8 +168,8 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
         # screenshot of the GPU decode against a rendering of the Python decode (same camera)
         browser.execute_script("window.skingim.setFrame(5)")
         gpu = _snapshot(browser)
-        browser.execute_script("window.skingim.renderReference(arguments[0])", ref[5].ravel().tolist())
-        cpu = _snapshot(browser)
+        cpu = _snapshot(browser, "return window.skingim.renderReference(arguments[0])",
+                        ref[5].ravel().tolist())
         background = np.array([245, 240, 237])  # BGR of the clear colour (0.93, 0.94, 0.96)
         covered = (np.abs(gpu - background).max(axis=2) > 12).mean()
         assert covered > 0.03, f"{name}: the mesh covers only {covered:.1%} of the canvas"
@@ -195,6 +195,17 @@ def test_frame_rate_and_cpu_time(browser, encoded):
         # the JS work per frame is a few uploads and draw calls; the target is < 2 ms, the bound here
         # leaves room for a loaded CI machine
         assert bench["cpuMsMedian"] < 10.0, bench
+        # the wireframe toggle draws the edges instead of the shaded surface
+        filled = _snapshot(browser)
+        browser.find_element("id", "wire").click()
+        wire = _snapshot(browser)
+        dark = lambda img: (img.max(axis=2) < 60).mean()  # noqa: E731
+        assert dark(wire) > 0.01 and dark(filled) < 0.001, (dark(wire), dark(filled))
+        # play / pause advances the frame at the file's rate
+        browser.find_element("id", "play").click()
+        time.sleep(1.0)
+        browser.find_element("id", "play").click()
+        assert browser.execute_script("return window.skingim.frame") != 0
     finally:
         _close(browser)
 

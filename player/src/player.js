@@ -119,7 +119,8 @@ class Player {
     this.api.stats = {};
     if (!this.renderer) {
       try {
-        this.renderer = new Renderer(this.canvas);
+        // ?aa=0 turns multisampling off (software GL rasterizes several times faster without it)
+        this.renderer = new Renderer(this.canvas, new URLSearchParams(location.search).get('aa') !== '0');
       } catch (err) {
         this.fail(new UnsupportedError(err.message));
         throw err;
@@ -290,8 +291,9 @@ class Player {
       const l = eye.map((v, a) => v - this.center[a]);
       const n = Math.hypot(...l);
       this.renderer.drawReference(Float32Array.from(positions), mvp, l.map((v) => v / n));
+      return this.canvas.toDataURL('image/png'); // same task as the draw: the buffer is not preserved
     };
-    this.api.snapshot = () => this.canvas.toDataURL('image/png');
+    this.api.snapshot = () => { this.redraw(); return this.canvas.toDataURL('image/png'); };
   }
 
   // ----------------------------------------------------------------------------------------------

@@ -50,8 +50,8 @@ function edges(F) {
 }
 
 export class Renderer {
-  constructor(canvas) {
-    const gl = canvas.getContext('webgl2', { antialias: true, preserveDrawingBuffer: true });
+  constructor(canvas, antialias = true) {
+    const gl = canvas.getContext('webgl2', { antialias, preserveDrawingBuffer: false });
     if (!gl) throw new Error('this browser has no WebGL2: the player needs it');
     this.gl = gl;
     this.canvas = canvas;

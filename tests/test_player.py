@@ -102,11 +102,11 @@ def browser():
     drv.quit()
 
 
-def _open(browser, path, timeout=90.0) -> dict:
+def _open(browser, path, timeout=90.0, rate=None) -> dict:
     """Serve `path` with skingim.commands.view, load it, wait for ready or error."""
     from skingim.commands.view import serve
 
-    server, url = serve(path, 0)
+    server, url = serve(path, 0, rate=rate)
     browser._skingim_server = server
     browser.get(url + "&autoplay=0")
     t0 = time.time()
@@ -206,6 +206,33 @@ def test_frame_rate_and_cpu_time(browser, encoded):
         time.sleep(1.0)
         browser.find_element("id", "play").click()
         assert browser.execute_script("return window.skingim.frame") != 0
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_starts_decoding_while_the_file_streams(browser, encoded):
+    """Over a slow link (8 kB/s) the rest package is decoded and the DT video fed to WebCodecs
+    before the last byte has arrived, and the page still decodes exactly."""
+    from skingim.decoder import Decoder
+
+    path = encoded["horse_gim_orcs_dt"]
+    size = path.stat().st_size
+    api = _open(browser, path, timeout=120, rate=8000.0)
+    try:
+        assert api["state"] == "ready", api
+        st = api["stats"]
+        sys.stderr.write("player streaming: " + json.dumps({k: st.get(k) for k in (
+            "bytes", "restBytes", "restStartAtBytes", "restReadyAtBytes", "restReadyAtMs", "downloadMs",
+            "firstVideoFrameAtMs", "videoChunksAtDownloadEnd", "readyMs")}) + "\n")
+        assert st["bytes"] == size
+        assert st["restStartAtBytes"] < size and st["videoChunksAtDownloadEnd"] >= 1
+        assert st["downloadMs"] > 0.8 * size / 8.0  # the link was slow
+        with Decoder(path) as d:
+            P = next(d.frames(FRAMES - 1))
+        js = browser.execute_script(f"return window.skingim.readback({FRAMES - 1})")
+        js = np.asarray(js).reshape(-1, 3)
+        assert np.abs(js - P).max() <= TOL * np.linalg.norm(P.max(0) - P.min(0))
     finally:
         _close(browser)
 

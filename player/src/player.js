@@ -56,6 +56,7 @@ class Player {
   async open(source) {
     this.reset();
     const t0 = performance.now();
+    this.t0 = t0;
     this.name = typeof source === 'string' ? decodeURIComponent(source.split('/').pop()) : source.name;
     $('title').textContent = this.name;
     this.api.state = 'loading';
@@ -74,17 +75,16 @@ class Player {
       this.tasks = [];
       this.parser = new ContainerParser(this.name, (m) => this.onMember(m), (m) => this.onPartial(m));
       const reader = stream.getReader();
-      let firstFrameAt = null;
       for (;;) {
         const { done, value } = await reader.read();
         if (done) break;
         this.parser.push(value);
         st.bytes = this.parser.len;
         if (this.error) throw this.error;
-        if (firstFrameAt === null && this.restPromise) firstFrameAt = performance.now() - t0;
       }
       this.parser.finish();
       st.downloadMs = performance.now() - t0;
+      st.videoChunksAtDownloadEnd = this.video ? this.video.submitted : 0;
       st.restBytes = this.parser.restBytes;
       await this.restPromise;
       await Promise.all(this.tasks);
@@ -93,6 +93,7 @@ class Player {
       st.readyMs = performance.now() - t0;
       st.restPackageMs = this.restMs;
       st.videoDecodeMs = this.video ? this.video.decodeMs : 0;
+      if (this.video) st.firstVideoFrameAtMs = this.video.firstFrameAt - t0;
       st.xzMs = xzStats.ms;
       st.xzBytesIn = xzStats.bytesIn;
       st.xzBytesOut = xzStats.bytesOut;
@@ -195,6 +196,7 @@ class Player {
 
   async decodeRest() {
     const t0 = performance.now();
+    this.api.stats.restStartAtBytes = this.parser.len;
     try {
       const m = this.manifest;
       const rest = await readRestPackage(this.members, m);
@@ -233,6 +235,8 @@ class Player {
       });
       this.setupDone();
       this.restMs = performance.now() - t0;
+      this.api.stats.restReadyAtMs = performance.now() - this.t0;
+      this.api.stats.restReadyAtBytes = this.parser.len;
     } catch (err) {
       throw this.wrap(err);
     }

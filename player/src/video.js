@@ -110,6 +110,7 @@ export class DTVideo {
       if (this.spec.layout === 'luma') readPlane(0, 3 * ph, 0);
       else for (let c = 0; c < 3; c++) readPlane(c, ph, c * ph);
       this.frames[idx] = out;
+      if (idx === 0) this.firstFrameAt = performance.now();
       while (this.frames[this.nReady]) this.nReady++;
       this.decodeMs += performance.now() - t0;
     } catch (e) {

@@ -17,6 +17,7 @@ import mimetypes
 import os
 import re
 import threading
+import time
 import urllib.parse
 from pathlib import Path
 
@@ -42,8 +43,12 @@ def player_dir() -> Path:
                        "set SKINGIM_PLAYER_DIR to the player folder)")
 
 
-def make_handler(static: Path, media: Path):
-    """Request handler serving `static` at / and the one file `media` at /media/<name>."""
+def make_handler(static: Path, media: Path, rate: float | None = None):
+    """Request handler serving `static` at / and the one file `media` at /media/<name>.
+
+    rate : bytes per second for the media file (None: as fast as possible); a slow link shows the
+        player's progressive start.
+    """
     static = static.resolve()
     media_url = MEDIA_PREFIX + urllib.parse.quote(media.name)
 
@@ -109,15 +114,21 @@ def make_handler(static: Path, media: Path):
             self.end_headers()
             if not body:
                 return
+            slow = rate is not None and p == media
+            step = max(1024, int(rate / 20)) if slow else 1 << 16
             with open(p, "rb") as fh:
                 fh.seek(start)
                 left = end - start + 1
                 while left > 0:
-                    chunk = fh.read(min(1 << 16, left))
+                    if slow:
+                        time.sleep(step / rate)
+                    chunk = fh.read(min(step, left))
                     if not chunk:
                         break
                     try:
                         self.wfile.write(chunk)
+                        if slow:
+                            self.wfile.flush()
                     except (BrokenPipeError, ConnectionResetError):
                         return
                     left -= len(chunk)
@@ -125,12 +136,15 @@ def make_handler(static: Path, media: Path):
     return Handler, media_url
 
 
-def serve(path, port: int = 0, host: str = "127.0.0.1"):
-    """Start the server in a daemon thread; returns (server, page URL). port 0 picks a free one."""
+def serve(path, port: int = 0, host: str = "127.0.0.1", rate: float | None = None):
+    """Start the server in a daemon thread; returns (server, page URL). port 0 picks a free one;
+    rate limits the file's bytes per second (see `make_handler`)."""
     media = Path(path)
     if not media.is_file():
         raise SkingimError(f"{path}: no such file")
-    handler, media_url = make_handler(player_dir(), media.resolve())
+    if rate is not None and not rate > 0:
+        raise SkingimError(f"--throttle must be positive, got {rate}")
+    handler, media_url = make_handler(player_dir(), media.resolve(), rate)
     try:
         server = http.server.ThreadingHTTPServer((host, int(port)), handler)
     except OSError as exc:
@@ -147,14 +161,16 @@ def register(sub) -> None:
     p.add_argument("input", help=".sgim file")
     p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 picks a free one)")
     p.add_argument("--no-browser", action="store_true", help="only print the address (servers, CI)")
+    p.add_argument("--throttle", type=float, default=None, metavar="KBPS",
+                   help="serve the file at this many kB/s (to watch the player start while it streams)")
     p.set_defaults(func=run)
 
 
 def run(args) -> None:
     import sys
-    import time
 
-    server, url = serve(args.input, args.port)
+    server, url = serve(args.input, args.port,
+                        rate=None if args.throttle is None else args.throttle * 1000.0)
     sys.stdout.write(f"skingim view: playing {args.input} at {url} (Ctrl-C stops)\n")
     sys.stdout.flush()
     if not args.no_browser:

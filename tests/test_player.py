@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import base64
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -30,7 +29,6 @@ import pytest
 pytestmark = pytest.mark.player
 
 ROOT = Path(__file__).resolve().parents[1]
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
 FRAMES = 12
@@ -65,12 +63,12 @@ def _skingim(*args, check=True):
 
 
 @pytest.fixture(scope="module")
-def encoded(tmp_path_factory):
+def encoded(tmp_path_factory, datasets):
     """Encode each case once: name -> .sgim path."""
     out = tmp_path_factory.mktemp("player")
     clips = {}
     for ds in {d for d, _ in CASES.values()}:
-        src = DATASETS / ds / "anim.npz"
+        src = datasets / ds / "anim.npz"
         if not src.is_file():
             pytest.skip(f"dataset {src} is missing")
         a = np.load(src)
@@ -206,6 +204,33 @@ def test_frame_rate_and_cpu_time(browser, encoded):
         time.sleep(1.0)
         browser.find_element("id", "play").click()
         assert browser.execute_script("return window.skingim.frame") != 0
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_open_a_local_file(browser, encoded):
+    """The file chooser (the drop target takes the same path): a File read with its stream()."""
+    from skingim.decoder import Decoder
+
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready"
+        path = encoded["cow_gim"]
+        browser.find_element("id", "fileInput").send_keys(str(path))
+        t0 = time.time()
+        while time.time() - t0 < 60:
+            st = browser.execute_script(
+                "return [window.skingim.state, document.getElementById('title').textContent]")
+            if st == ["ready", path.name] or st[0] == "error":
+                break
+            time.sleep(0.1)
+        assert st == ["ready", path.name], st
+        with Decoder(path) as d:
+            P = next(d.frames(3))
+        js = np.asarray(browser.execute_script("return window.skingim.readback(3)")).reshape(-1, 3)
+        assert js.shape == P.shape
+        assert np.abs(js - P).max() <= TOL * np.linalg.norm(P.max(0) - P.min(0))
     finally:
         _close(browser)
 

@@ -15,7 +15,7 @@ import sys
 
 from skingim.errors import SkingimError
 
-COMMANDS = ["info", "gim", "decompose", "encode", "decode", "eval"]
+COMMANDS = ["info", "gim", "decompose", "encode", "decode", "eval", "batch"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -337,7 +337,7 @@ def _run_dask(items, settings, workers, scheduler):
             fut = client.submit(encode_job, job, settings, key=f"skingim-encode-{i}-{job.key[:16]}",
                                 pure=False)
             futures[fut] = (i, job)
-        for fut in as_completed(list(futures)):
+        for fut in as_completed(list(futures), loop=client.loop):
             i, job = futures[fut]
             yield i, _result_or_failure(fut, job)
     finally:

@@ -56,12 +56,20 @@ _CHUNK = 1 << 20
 class Job:
     """One input: where it goes, its key, and what to do (encode, skip or refuse, with why)."""
 
-    input: str
+    input: str  # as the user gave it (the summary's name)
     output: str
     key: str
     action: str  # "encode" | "skip" | "refuse"
     reason: str = ""
     record: dict | None = None
+    # absolute input and output, fixed where the batch is planned: a worker's current folder need
+    # not be the caller's
+    src: str = ""
+    dst: str = ""
+
+    def __post_init__(self):
+        self.src = self.src or os.path.abspath(self.input)
+        self.dst = self.dst or os.path.abspath(self.output)
 
 
 # -------------------------------------------------------------------------------------------------
@@ -252,13 +260,15 @@ def encode_job(job: Job, settings: EncodeSettings) -> dict:
 
     t0 = time.perf_counter()
     row = {"input": job.input, "output": job.output}
+    src, dst = job.src, job.dst
     try:
-        anim = load_animation(job.input)
-        summary = encode_animation(anim, job.output, settings)
-        summary.update(_errors(anim, job.output))
+        anim = load_animation(src)
+        summary = encode_animation(anim, dst, settings)
+        summary.update(_errors(anim, dst))
+        summary["output"] = job.output
         rec = {"tool": "skingim batch", "input": job.input, "key": job.key,
-               "output_sha256": _file_sha(Path(job.output)), "summary": summary}
-        with atomic_file(job.output + RECORD_SUFFIX, "w") as fh:
+               "output_sha256": _file_sha(Path(dst)), "summary": summary}
+        with atomic_file(dst + RECORD_SUFFIX, "w") as fh:
             json.dump(rec, fh, default=_jsonable, separators=(",", ":"))
         row.update(status="encoded", error="", **_row_figures(summary))
     except Exception as e:  # one bad input must not stop the others: reported in its row

@@ -37,6 +37,9 @@ def register(sub) -> None:
 
 
 def run(args) -> None:
+    import dataclasses
+    import os
+
     from skingim.batch import check_summary, plan_batch, run_batch, write_summary
     from skingim.cli import emit
     from skingim.codec.settings import EncodeSettings, options
@@ -48,6 +51,8 @@ def run(args) -> None:
         raise SkingimError(f"--workers must be at least 1, got {args.workers}")
     settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
     settings.validate()  # before hashing any input: a bad option costs nothing
+    if isinstance(settings.skeleton, str):  # workers may run in another folder
+        settings = dataclasses.replace(settings, skeleton=os.path.abspath(settings.skeleton))
     install_signal_handlers()
     jobs = plan_batch(args.inputs, args.output, settings, force=args.force)
     check_summary(args.output, force=args.force)

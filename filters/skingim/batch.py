@@ -14,6 +14,9 @@ describes and the encode summary. What happens to an existing output:
 * no record, or an output that is not the one the record describes (a foreign or edited file):
   refused for that input unless `force`.
 
+An input that failed leaves no output and no record, so a rerun tries it again (its cause may be
+fixed); the summary files DIR/batch_summary.csv and .jsonl are rewritten by every run.
+
 `run_batch` encodes the jobs on a local process pool (`workers` processes) or on a Dask
 distributed cluster (`scheduler` address; workers must see the same file system). Each job runs
 `encode_job` on a worker, which catches its own failure: a bad input becomes a row with status

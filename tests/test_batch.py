@@ -129,6 +129,8 @@ def test_outputs_batch_did_not_write_are_refused(corpus, tmp_path):
     assert [j.action for j in jobs] == ["refuse", "encode"]
     assert "not written by this batch" in jobs[0].reason and "--force" in jobs[0].reason
     assert [j.action for j in plan_batch([corpus["sydney_a"]], out, settings, force=True)] == ["encode"]
+    missing = plan_batch([tmp_path / "nowhere.npz"], out, settings)[0]
+    assert missing.action == "refuse" and "nowhere.npz: no such file" in missing.reason
     assert foreign.read_bytes() == b"someone else's file"  # planning never touches a file
     # an output edited after batch wrote it is foreign too: its record no longer describes it
     (out / ("sydney_a.sgim" + RECORD_SUFFIX)).write_text(json.dumps(

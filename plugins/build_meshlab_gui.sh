@@ -1,50 +1,43 @@
 #!/usr/bin/env bash
-# Build the MeshLab 2025.07 GUI from the same source as the plugin, with double scalar (so it loads
-# libfilter_skingim.so built against pymeshlab's libmeshlab-common), only the plugins the smoke test
-# needs, no optional external libraries, and the log written to ~/MeshLab<version> <date>.log.
-# Output: $SKINGIM_CACHE/meshlab-gui-build/src/distrib with
-#   meshlab           the GUI (linked against the system Qt 5.15)
-#   meshlab-skingim   launcher that runs it on pymeshlab's bundled Qt (qt-pymeshlab/ holds links to
-#                     those libraries) and points the plugin at the Python environment PYTHON lives in
+# Build MeshLab 2025.07 from the same source as the plugin, in one of its two release flavours:
+#   float    the stock MeshLab 2025.07 most users download (MeshLab's default scalar)
+#   double   MeshLab 2025.07d, the flavour pymeshlab is built with
+# with only the plugins the smoke test needs (io_base: OBJ/PLY), no optional external libraries and
+# the log written to ~/MeshLab<version> <date>.log. Output: $SKINGIM_CACHE/meshlab-gui-<flavour>/src/distrib
+# with `meshlab` (linked against the system Qt 5.15) and `libmeshlab-common.so`.
 #
-#   plugins/build_meshlab_gui.sh [PYTHON]     # prints the distrib folder on its last line
+#   plugins/build_meshlab_gui.sh FLAVOUR             # the whole GUI; prints the distrib folder last
+#   plugins/build_meshlab_gui.sh FLAVOUR --common    # only libmeshlab-common.so (what the plugin links)
 #
-# Why the launcher: some skingim filters call pymeshlab (the Hausdorff measure). pymeshlab's
-# module needs its own Qt build (it imports symbols the system Qt lacks), and a process holds one
-# libQt5Core, so MeshLab must start on pymeshlab's Qt to run them; the system Qt's platform plugins
-# (xcb) load into it.
+# The first full build takes minutes (2 cores: about 10); later calls return at once. Runs the
+# compiler under `nice` so that it does not starve an interactive session.
 set -euo pipefail
 HERE="$(cd "$(dirname "$0")" && pwd)"
-ROOT="$(dirname "$HERE")"
-PY="${1:-$ROOT/.venv/bin/python}"
+FLAVOUR="${1:?usage: build_meshlab_gui.sh float|double [--common]}"
+WHAT="${2:-}"
+case "$FLAVOUR" in
+  float) DOUBLE=OFF ;;
+  double) DOUBLE=ON ;;
+  *) echo "build_meshlab_gui.sh: flavour must be float or double, not '$FLAVOUR'" >&2; exit 2 ;;
+esac
+for tool in cmake ninja g++; do
+  command -v "$tool" >/dev/null 2>&1 || { echo "build_meshlab_gui.sh: '$tool' is missing (make setup installs it)" >&2; exit 2; }
+done
 CACHE="${SKINGIM_CACHE:-$HOME/.cache/skingim}"
 SRC="$("$HERE/fetch_meshlab_source.sh" | tail -n1)"
-BUILD="$CACHE/meshlab-gui-build"
+BUILD="$CACHE/meshlab-gui-$FLAVOUR"
 DIST="$BUILD/src/distrib"
-if [ ! -x "$DIST/meshlab" ]; then
-  cmake -S "$SRC" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release \
-    -DMESHLAB_BUILD_WITH_DOUBLE_SCALAR=ON \
-    -DMESHLAB_ALLOW_OPTIONAL_EXTERNAL_LIBRARIES=OFF -DMESHLAB_ENABLE_DEBUG_LOG_FILE=ON \
-    "-DMESHLAB_PLUGINS=meshlabplugins/io_base" \
-    >/dev/null
-  cmake --build "$BUILD" --parallel "$(nproc)" >&2
+TARGET=(); [ "$WHAT" = --common ] && TARGET=(--target meshlab-common)
+DONE="$DIST/meshlab"; [ "$WHAT" = --common ] && DONE="$DIST/libmeshlab-common.so"
+if [ ! -e "$DONE" ]; then
+  if [ ! -f "$BUILD/build.ninja" ]; then
+    cmake -S "$SRC" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+      -DMESHLAB_BUILD_WITH_DOUBLE_SCALAR=$DOUBLE \
+      -DMESHLAB_ALLOW_OPTIONAL_EXTERNAL_LIBRARIES=OFF -DMESHLAB_ENABLE_DEBUG_LOG_FILE=ON \
+      "-DMESHLAB_PLUGINS=meshlabplugins/io_base" \
+      -DCMAKE_CXX_COMPILER_LAUNCHER=nice >/dev/null
+  fi
+  echo "building MeshLab 2025.07 ($FLAVOUR) in $BUILD ..." >&2
+  cmake --build "$BUILD" --parallel "$(nproc)" "${TARGET[@]}" >&2
 fi
-
-PMLIB="$("$PY" -c 'import importlib.util as u, os; print(os.path.join(list(u.find_spec("pymeshlab").submodule_search_locations)[0], "lib"))')"
-VENV="$(cd "$(dirname "$PY")/.." && pwd)"
-[ -f "$VENV/pyvenv.cfg" ] || VENV=""
-QTPLUGINS="$(qmake -query QT_INSTALL_PLUGINS 2>/dev/null || echo "/usr/lib/$(gcc -dumpmachine)/qt5/plugins")"
-rm -rf "$DIST/qt-pymeshlab"
-mkdir -p "$DIST/qt-pymeshlab"
-for f in "$PMLIB"/libQt5*.so.5 "$PMLIB"/libicu*.so.*; do ln -s "$f" "$DIST/qt-pymeshlab/"; done
-cat > "$DIST/meshlab-skingim" <<LAUNCHER
-#!/usr/bin/env bash
-# MeshLab on pymeshlab's Qt ($PMLIB) with skingim's Python environment (written by build_meshlab_gui.sh)
-D="\$(cd "\$(dirname "\$0")" && pwd)"
-export LD_LIBRARY_PATH="\$D/qt-pymeshlab\${LD_LIBRARY_PATH:+:\$LD_LIBRARY_PATH}"
-export QT_PLUGIN_PATH="\${QT_PLUGIN_PATH:-$QTPLUGINS}"
-export SKINGIM_VENV="\${SKINGIM_VENV:-$VENV}"
-exec "\$D/meshlab" "\$@"
-LAUNCHER
-chmod +x "$DIST/meshlab-skingim"
 echo "$DIST"

@@ -359,9 +359,10 @@ def _apply_decode(layers: list[Layer], p: dict, progress: Progress) -> FilterRes
     F = np.asarray(dec.faces, dtype=np.int64)
     new = []
     stem = Path(path).stem
+    total = max(1, (dec.n_frames if stop < 0 else stop) - start)
     for k, V in enumerate(dec.frames(start, None if stop < 0 else stop)):
         new.append(NewLayer(f"{stem} frame {start + k:04d}", np.asarray(V, dtype=np.float64), F))
-        progress(k + 1, max(k + 1, (stop - start) if stop >= 0 else k + 1), "decoding")
+        progress(k + 1, total, "decoding")
     if not new:
         raise SkingimError(f"frame range [{start}, {stop}) of {path} is empty")
     return FilterResult({"frames": len(new), "vertices": int(len(new[0].V)), "faces": int(len(F))}, new,

@@ -11,7 +11,8 @@ Definitions
 -----------
 hausdorff (one frame)
     Symmetric Hausdorff distance measured with MeshLab's sampling filter (Cignoni, Rocchini, Scopigno:
-    "Metro: measuring error on simplified surfaces", 1998; pymeshlab ``get_hausdorff_distance``).
+    "Metro: measuring error on simplified surfaces", 1998; pymeshlab ``get_hausdorff_distance``, or
+    the same vcglib code in the skingim MeshLab plugin: ``use_vcg_sampler``).
     Samples are taken on the vertices, edges and faces of the sampled mesh and their distance to the
     closest point of the other surface is measured, once reference -> test and once test -> reference.
     With ``d_r`` the distances of the ``N_r`` samples taken on the reference and ``d_t`` those of the
@@ -88,6 +89,8 @@ __all__ = [
     "rmse_pct",
     "sma_distortion",
     "stream_kBps",
+    "use_vcg_sampler",
+    "vcg_sampler_in_use",
 ]
 
 
@@ -126,13 +129,76 @@ def _check_mesh(V, F, name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(V), np.ascontiguousarray(F, dtype=np.int32)
 
 
+# The vcglib sampler of a loaded skingim MeshLab plugin (see use_vcg_sampler), or None.
+_VCG_SAMPLER = None
+_VCG_SAMPLE_ALL = 1 | 2 | 4  # vertices, edges, faces (skingim_vcg_hausdorff's flags)
+
+
+def use_vcg_sampler(sampler) -> None:
+    """Measure Hausdorff distances with the vcglib of a skingim MeshLab plugin instead of pymeshlab.
+
+    A MeshLab process cannot import pymeshlab (its module needs pymeshlab's own Qt build, and the
+    process already runs the system's Qt), so the plugin, when it runs a filter in MeshLab, hands
+    over its ``skingim_vcg_hausdorff``: the host's vcglib running the code of MeshLab's "Hausdorff
+    Distance" filter (the one pymeshlab's ``get_hausdorff_distance`` runs), at the host's precision.
+    Every ``HausdorffEvaluator`` created afterwards without an explicit backend uses it.
+
+    Parameters
+    ----------
+    sampler : the address (int) of ``skingim_vcg_hausdorff`` in the process, a path of a plugin file
+        (``libfilter_skingim_{float,double}.so``; loaded with ctypes, its libmeshlab-common must
+        be loaded or findable), or None to go back to pymeshlab.
+    """
+    global _VCG_SAMPLER
+    import ctypes
+
+    proto = ctypes.CFUNCTYPE(
+        ctypes.c_int,
+        ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_int64,
+        ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_int64,
+        ctypes.c_int64, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int64)
+    if sampler is None or (isinstance(sampler, int) and sampler == 0):
+        _VCG_SAMPLER = None
+    elif isinstance(sampler, int):
+        _VCG_SAMPLER = proto(sampler)
+    else:
+        lib = ctypes.CDLL(str(sampler))
+        _VCG_SAMPLER = proto(ctypes.cast(lib.skingim_vcg_hausdorff, ctypes.c_void_p).value)
+        _VCG_SAMPLER._lib = lib  # keep the library loaded
+
+
+def vcg_sampler_in_use() -> bool:
+    """Whether new ``HausdorffEvaluator``s measure with a plugin's vcglib (``use_vcg_sampler``)."""
+    return _VCG_SAMPLER is not None
+
+
+def _vcg_one_way(fn, Vs, Fs, Vt, Ft, samplenum: int, maxdist: float) -> dict:
+    import ctypes
+
+    out = np.zeros(5, dtype=np.float64)
+    err = ctypes.create_string_buffer(512)
+    rc = fn(Vs.ctypes.data, len(Vs), Fs.ctypes.data, len(Fs), Vt.ctypes.data, len(Vt), Ft.ctypes.data,
+            len(Ft), int(samplenum), float(maxdist), _VCG_SAMPLE_ALL, out.ctypes.data, err, len(err))
+    if rc != 0:
+        msg = err.value.decode(errors="replace")
+        raise ValueError(f"hausdorff: the MeshLab plugin's sampler failed: {msg}")
+    return {"n_samples": int(out[0]), "min": out[1], "max": out[2], "mean": out[3], "RMS": out[4]}
+
+
 class HausdorffEvaluator:
-    """One pymeshlab MeshSet reused across calls (the reference is added once per ``set_reference``).
+    """Symmetric Hausdorff distances against one reference mesh, with MeshLab's sampling.
+
+    Backends: ``"pymeshlab"`` (one MeshSet reused across calls, the reference added once per
+    ``set_reference``) or ``"vcg"`` (the sampler of a skingim MeshLab plugin, see
+    ``use_vcg_sampler``; what the filters use inside MeshLab). Both run the same vcglib code; the
+    face and edge samples are random, so the two agree to the sampling noise, not to the bit.
 
     Parameters
     ----------
     samples : MeshLab ``samplenum`` per direction, or None for ``default_hausdorff_samples`` of the
         sampled mesh.
+    backend : ``"pymeshlab"``, ``"vcg"`` or None: ``"vcg"`` when ``use_vcg_sampler`` has been
+        given a sampler, else ``"pymeshlab"``.
 
     Examples
     --------
@@ -141,16 +207,26 @@ class HausdorffEvaluator:
     >>> ev.compare(V2, F2)["max_pct"]
     """
 
-    def __init__(self, samples: int | None = None):
-        import pymeshlab
-
-        self._ml = pymeshlab
-        self.ms = pymeshlab.MeshSet()
+    def __init__(self, samples: int | None = None, backend: str | None = None):
+        if backend is None:
+            backend = "vcg" if _VCG_SAMPLER is not None else "pymeshlab"
+        self.backend = backend
         self.samples = samples
-        self._ref_id: int | None = None
-        self._test_id: int | None = None
-        self._ref_shape = (0, 0)
+        self._ref: tuple[np.ndarray, np.ndarray] | None = None
         self._ref_diag = 0.0
+        if backend == "vcg":
+            if _VCG_SAMPLER is None:
+                raise ValueError("HausdorffEvaluator: backend 'vcg' needs use_vcg_sampler(...) first")
+            self._vcg = _VCG_SAMPLER
+        elif backend == "pymeshlab":
+            import pymeshlab
+
+            self._ml = pymeshlab
+            self.ms = pymeshlab.MeshSet()
+            self._ref_id: int | None = None
+            self._test_id: int | None = None
+        else:
+            raise ValueError(f"HausdorffEvaluator: backend must be 'pymeshlab' or 'vcg', got {backend!r}")
 
     def _add(self, V: np.ndarray, F: np.ndarray) -> int:
         self.ms.add_mesh(self._ml.Mesh(vertex_matrix=V, face_matrix=F))
@@ -164,13 +240,16 @@ class HausdorffEvaluator:
     def set_reference(self, V_ref: np.ndarray, F_ref: np.ndarray) -> None:
         """Add the reference mesh ``V_ref`` (n,3), ``F_ref`` (m,3), replacing the previous one."""
         V, F = _check_mesh(V_ref, F_ref, "reference")
-        self._drop(self._ref_id)
-        self._ref_id = self._add(V, F)
-        self._ref_shape = (len(V), len(F))
+        self._ref = (V, F)
         self._ref_diag = bbox_diagonal(V)
+        if self.backend == "pymeshlab":
+            self._drop(self._ref_id)
+            self._ref_id = self._add(V, F)
 
-    def _one_way(self, sampled: int, target: int, n: int, m: int, maxdist: float) -> dict:
-        s = self.samples if self.samples is not None else default_hausdorff_samples(n, m)
+    def _samples_for(self, V: np.ndarray, F: np.ndarray) -> int:
+        return int(self.samples if self.samples is not None else default_hausdorff_samples(len(V), len(F)))
+
+    def _pml_one_way(self, sampled: int, target: int, s: int, maxdist: float) -> dict:
         return self.ms.get_hausdorff_distance(
             sampledmesh=sampled,
             targetmesh=target,
@@ -179,9 +258,20 @@ class HausdorffEvaluator:
             sampleedge=True,
             samplefauxedge=False,
             sampleface=True,
-            samplenum=int(s),
+            samplenum=s,
             maxdist=self._ml.PureValue(maxdist),
         )
+
+    def _both_ways(self, V: np.ndarray, F: np.ndarray, maxdist: float) -> tuple[dict, dict]:
+        Vr, Fr = self._ref
+        s_ref, s_test = self._samples_for(Vr, Fr), self._samples_for(V, F)
+        if self.backend == "vcg":
+            return (_vcg_one_way(self._vcg, Vr, Fr, V, F, s_ref, maxdist),
+                    _vcg_one_way(self._vcg, V, F, Vr, Fr, s_test, maxdist))
+        self._drop(self._test_id)
+        self._test_id = self._add(V, F)
+        return (self._pml_one_way(self._ref_id, self._test_id, s_ref, maxdist),
+                self._pml_one_way(self._test_id, self._ref_id, s_test, maxdist))
 
     def compare(self, V_test: np.ndarray, F_test: np.ndarray, *, diag: float | None = None) -> dict:
         """Symmetric Hausdorff distance between the reference and ``V_test`` (n',3), ``F_test`` (m',3).
@@ -193,21 +283,16 @@ class HausdorffEvaluator:
         ``mean_test_to_ref_pct``, ``mean``, ``max``, ``rms`` (absolute units), ``n_samples`` (both
         directions) and ``diag`` (the normalization used: the reference's bbox diagonal unless given).
         """
-        if self._ref_id is None:
+        if self._ref is None:
             raise ValueError("HausdorffEvaluator.compare: call set_reference first")
         V, F = _check_mesh(V_test, F_test, "test")
         diag = self._ref_diag if diag is None else float(diag)
         if not diag > 0:
             raise ValueError(f"hausdorff: the diagonal must be positive, got {diag}")
-        self._drop(self._test_id)
-        self._test_id = self._add(V, F)
         # No sample may be dropped: any distance between the two meshes is below the diagonal of
         # their joint bbox, which is below diag_ref + diag_test + the distance of their centres.
-        both = np.vstack([V, self.ms.mesh(self._ref_id).vertex_matrix()])
-        maxdist = 4.0 * max(bbox_diagonal(both), diag)
-        n_r, m_r = self._ref_shape
-        a = self._one_way(self._ref_id, self._test_id, n_r, m_r, maxdist)
-        b = self._one_way(self._test_id, self._ref_id, len(V), len(F), maxdist)
+        maxdist = 4.0 * max(bbox_diagonal(np.vstack([V, self._ref[0]])), diag)
+        a, b = self._both_ways(V, F, maxdist)
         na, nb = int(a["n_samples"]), int(b["n_samples"])
         mean = (na * a["mean"] + nb * b["mean"]) / (na + nb)
         rms = float(np.sqrt((na * a["RMS"] ** 2 + nb * b["RMS"] ** 2) / (na + nb)))

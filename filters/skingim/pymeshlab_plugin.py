@@ -1,6 +1,7 @@
 """Load the skingim MeshLab plugin into pymeshlab.
 
-`load()` loads ``libfilter_skingim.so`` (built by ``make plugin``, i.e. plugins/build.sh) with
+`load()` loads ``libfilter_skingim_double.so`` (built by ``make plugin``, i.e. plugins/build.sh; the
+double-scalar flavour, as pymeshlab is built with double) with
 ``pymeshlab.load_plugin`` and binds its filters as ``pymeshlab.MeshSet`` methods, so that::
 
     import pymeshlab, skingim
@@ -11,8 +12,9 @@
 plugin is not built it does nothing, and it defers the work until pymeshlab is imported, so that
 ``import skingim`` stays fast for code that never touches pymeshlab.
 
-The plugin is looked up at ``$SKINGIM_PLUGIN`` if set, else at plugins/build/libfilter_skingim.so of
-the source tree this package lives in.
+The plugin is looked up at ``$SKINGIM_PLUGIN`` if set, else at plugins/build/libfilter_skingim_double.so
+of the source tree this package lives in. (``libfilter_skingim_float.so`` is for the stock, float
+MeshLab 2025.07; pymeshlab refuses it.)
 """
 
 from __future__ import annotations
@@ -25,11 +27,11 @@ from pathlib import Path
 
 __all__ = ["BUILD_HINT", "autoload", "is_loaded", "last_error", "load", "plugin_path"]
 
-PLUGIN_NAME = "libfilter_skingim.so"
+PLUGIN_NAME = "libfilter_skingim_double.so"
 BUILD_HINT = (
     "the skingim MeshLab plugin is not built: run `make plugin` in the skingim source tree "
     "(plugins/build.sh; needs cmake, ninja-build, g++, qtbase5-dev libqt5opengl5-dev libeigen3-dev "
-    "libglew-dev libgl-dev libglu1-mesa-dev), or point SKINGIM_PLUGIN at a built libfilter_skingim.so"
+    "libglew-dev libgl-dev libglu1-mesa-dev), or point SKINGIM_PLUGIN at a built libfilter_skingim_double.so"
 )
 
 _loaded: list[str] | None = None

@@ -2,6 +2,7 @@
 #include "filter_skingim.h"
 
 #include "python_bridge.h"
+#include "vcg_hausdorff.h"
 
 #include <common/mlexception.h>
 #include <vcg/complex/allocate.h>
@@ -288,6 +289,9 @@ std::map<std::string, QVariant> FilterSkingimPlugin::applyFilter(
 	req["params"] = values;
 	req["layers"] = layers;
 	req["progress"] = QString::number(quintptr(cb));
+	// The host's vcglib Hausdorff sampler, for the filters that measure errors (a MeshLab process
+	// cannot import pymeshlab); the bridge hands it to skingim.metrics in the MeshLab GUI.
+	req["vcg_hausdorff"] = QString::number(quintptr(&skingim_vcg_hausdorff));
 	const std::string reqText = QJsonDocument(req).toJson(QJsonDocument::Compact).toStdString();
 
 	skingim::PyCallResult r = call("_meshlab_apply", {s.name.toStdString(), reqText});

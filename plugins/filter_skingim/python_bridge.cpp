@@ -117,6 +117,11 @@ void initApi()
 	}
 	// A host without Python (the MeshLab GUI): load libpython globally and start an interpreter.
 	std::string venv = envOr("SKINGIM_VENV", "");
+#ifdef SKINGIM_DEFAULT_VENV
+	// The environment of the Python the plugin was built with, if it still exists.
+	if (venv.empty() && access(SKINGIM_DEFAULT_VENV "/pyvenv.cfg", R_OK) == 0)
+		venv = SKINGIM_DEFAULT_VENV;
+#endif
 	std::string lib = envOr("SKINGIM_LIBPYTHON", "");
 	if (!venv.empty()) {
 		// The venv's base interpreter: pyvenv.cfg names its bin folder ("home") and version; its
@@ -167,15 +172,18 @@ void initApi()
 		std::string extra = envOr("SKINGIM_PYTHONPATH", "");
 		if (!extra.empty())
 			code += "sys.path[:0] = [p for p in " + pyQuote(extra) + ".split(':') if p]\n";
-		// The MeshLab GUI joins its global settings (names "MeshLab::...") to the parameters of
-		// every filter it applies (pymeshlab does not): calls to _meshlab_apply go through a
-		// module that keeps only the filter's own parameters (snake_case names, never "::").
+		// Calls to _meshlab_apply in the MeshLab GUI go through a module that
+		// - keeps only the filter's own parameters: MeshLab joins its global settings (names
+		//   "MeshLab::...", never snake_case) to the parameters of every filter it applies;
+		// - makes skingim.metrics measure with the plugin's vcglib sampler (vcg_hausdorff.h):
+		//   pymeshlab cannot be imported into a process that runs the system's Qt.
 		code += "import json, types\n"
 				"_skingim_host = types.ModuleType('_skingim_gui_host')\n"
 				"def _skingim_apply(name, request_json):\n"
-				"    import skingim.filters\n"
+				"    import skingim.filters, skingim.metrics\n"
 				"    req = json.loads(request_json)\n"
 				"    req['params'] = {k: v for k, v in req.get('params', {}).items() if '::' not in k}\n"
+				"    skingim.metrics.use_vcg_sampler(int(req.pop('vcg_hausdorff', 0)))\n"
 				"    return skingim.filters._meshlab_apply(name, json.dumps(req))\n"
 				"_skingim_host._meshlab_apply = _skingim_apply\n"
 				"sys.modules['_skingim_gui_host'] = _skingim_host\n";

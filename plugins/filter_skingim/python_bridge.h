@@ -6,7 +6,8 @@
  * initializes itself (the MeshLab GUI). Environment variables for the second case:
  *   SKINGIM_LIBPYTHON   path of libpython3.X.so to load (default: the one of SKINGIM_VENV's interpreter,
  *                       then libpython3.11.so.1.0 from the linker path)
- *   SKINGIM_VENV        a virtual environment where skingim is installed (its site-packages are added)
+ *   SKINGIM_VENV        a virtual environment where skingim is installed (its site-packages are added;
+ *                       default: the one of the Python the plugin was built with, if it still exists)
  *   SKINGIM_PYTHONPATH  extra folders prepended to sys.path (':'-separated)
  * No Python header is included, so there is no clash with Qt's `slots` macro.
  */

@@ -7,14 +7,16 @@ where a missing plugin fails.
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from skingim import filters as sf
-from skingim import pymeshlab_plugin
+from skingim import metrics, pymeshlab_plugin
 from skingim.topology import mesh_topology
 
 pytestmark = pytest.mark.plugin
@@ -200,3 +202,112 @@ def test_encode_then_decode_through_the_filters(pml, horse, tmp_path):
     assert err["frames"] == k
     bound = summary.get("error_bound_pct", summary.get("hausdorff_max_pct", 2.0))
     assert err["avg_mean_pct"] < 1.0 and err["max_max_pct"] <= 1.5 * bound
+
+
+# --------------------------------------------------------------------------------------------------
+# Hausdorff errors inside MeshLab: the plugin's vcglib sampler instead of pymeshlab
+FLOAT_PLUGIN = pymeshlab_plugin.plugin_path().with_name("libfilter_skingim_float.so")
+FLOAT_COMMON = (Path(os.environ.get("SKINGIM_CACHE", Path.home() / ".cache" / "skingim"))
+                / "meshlab-gui-float" / "src" / "distrib" / "libmeshlab-common.so")
+
+
+def _quantized(P, step=1 / 256):
+    return np.round(P / step) * step
+
+
+@pytest.fixture
+def vcg_double(pml):
+    metrics.use_vcg_sampler(pymeshlab_plugin.plugin_path())  # already loaded by pymeshlab: same handle
+    yield
+    metrics.use_vcg_sampler(None)
+
+
+def test_the_double_plugins_sampler_matches_pymeshlab(vcg_double, horse):
+    # Same vcglib code, same precision: equal to the sampling noise (bit-identical when both random
+    # generators have been used equally often; other tests in this process may have used pymeshlab's)
+    P, F = horse
+    pairs = [(P[0], P[1]), (P[3], _quantized(P[3]))]
+    for ref, test in pairs:
+        got = {}
+        for backend in ("pymeshlab", "vcg"):
+            ev = metrics.HausdorffEvaluator(backend=backend)
+            ev.set_reference(ref, F)
+            got[backend] = ev.compare(test, F)
+        a, b = got["pymeshlab"], got["vcg"]
+        assert a["n_samples"] == b["n_samples"] > 2 * 30000
+        np.testing.assert_allclose(b["max_pct"], a["max_pct"], rtol=1e-3)
+        np.testing.assert_allclose(b["mean_pct"], a["mean_pct"], rtol=5e-3)
+        np.testing.assert_allclose(b["rms_pct"], a["rms_pct"], rtol=5e-3)
+    assert metrics.HausdorffEvaluator().backend == "vcg"  # what the filters then get
+
+
+def test_the_vcg_sampler_closed_form(vcg_double, horse):
+    # a copy shifted by d along x: every sample lies within d of the other surface, the vertices of
+    # the x-extreme parts at d
+    P, F = horse
+    d = 0.01
+    ev = metrics.HausdorffEvaluator(samples=10000)
+    ev.set_reference(P[0], F)
+    r = ev.compare(P[0] + [d, 0, 0], F)
+    np.testing.assert_allclose(r["max"], d, rtol=0.02)
+    assert r["mean"] <= r["max"] <= d * (1 + 1e-6)
+    assert ev.compare(P[0], F)["max"] < 1e-9
+
+
+SYSTEM_QT_PROBE = r"""
+import ctypes, json, sys
+ctypes.CDLL("libQt5Core.so.5", ctypes.RTLD_GLOBAL)  # the system's Qt, as in a MeshLab process
+import skingim, skingim.filters as sf
+specs = json.loads(sf._meshlab_specs()[0])["filters"]
+ctx = json.dumps({"layers": [{"id": 0, "name": "a", "visible": True, "current": True,
+                              "n_vertices": 3, "n_faces": 1, "bbox_diag": 1.0}]})
+params = [json.loads(sf._meshlab_parameters(s["name"], ctx)[0]) for s in specs]
+out = {"filters": len(specs), "errors": [p["error"] for p in params if "error" in p]}
+if len(sys.argv) > 1:  # measure with a plugin's sampler, as the filters do inside MeshLab
+    import numpy as np
+    from skingim import metrics
+    ctypes.CDLL(sys.argv[2], ctypes.RTLD_GLOBAL)  # the plugin's libmeshlab-common
+    metrics.use_vcg_sampler(sys.argv[1])
+    d = np.load(sys.argv[3])
+    P, F = d["vertices"].astype(np.float64)[:2], d["faces"]
+    Q = np.round(P * 256) / 256
+    layers = [sf.Layer(i, f"l{i}", V, F, True, i == 0) for i, V in enumerate([*P, *Q])]
+    r = sf.apply_filter("get_skingim_reconstruction_error", layers, reference_mesh=0, test_mesh=2)
+    out["error"] = r.values
+out["qt"] = sorted({line.split()[-1] for line in open("/proc/self/maps") if "libQt5Core" in line})
+out["pymeshlab"] = sorted(m for m in sys.modules if m.startswith("pymeshlab"))
+print(json.dumps(out))
+"""
+
+
+def _probe(*args):
+    r = subprocess.run([sys.executable, "-c", SYSTEM_QT_PROBE, *map(str, args)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_filters_module_with_the_system_qt_loaded_does_not_import_pymeshlab():
+    out = _probe()
+    assert out["filters"] == len(sf.FILTERS) and out["errors"] == []
+    assert out["qt"] and all(not p.startswith(sys.prefix) and "pymeshlab" not in p for p in out["qt"])
+    assert out["pymeshlab"] == []
+
+
+@pytest.mark.skipif(not (FLOAT_PLUGIN.is_file() and FLOAT_COMMON.is_file()),
+                    reason="the float plugin is not built (make plugin)")
+def test_error_filter_with_the_float_plugin_in_a_system_qt_process(pml, horse, datasets):
+    # what the error filter does in the stock (float) MeshLab: no pymeshlab, the plugin's float vcglib;
+    # against pymeshlab's double sampling here: the float rounding moves the mean by about 1e-4
+    out = _probe(FLOAT_PLUGIN, FLOAT_COMMON, datasets / "horse_gallop" / "anim.npz")
+    assert out["pymeshlab"] == []
+    P, F = horse
+    Q = _quantized(P[:2])
+    ref = sf.apply_filter("get_skingim_reconstruction_error",
+                          [sf.Layer(i, f"l{i}", V, F, True, i == 0) for i, V in enumerate([*P[:2], *Q])],
+                          reference_mesh=0, test_mesh=2).values
+    got = out["error"]
+    assert got["frames"] == ref["frames"] == 2
+    np.testing.assert_allclose(got["max_pct"], ref["max_pct"], rtol=1e-3)
+    np.testing.assert_allclose(got["mean_pct"], ref["mean_pct"], rtol=2e-3)
+    np.testing.assert_allclose(got["rms_pct"], ref["rms_pct"], rtol=2e-3)

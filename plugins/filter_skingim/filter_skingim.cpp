@@ -108,6 +108,40 @@ QJsonObject layerInfo(const MeshDocument& md, const MeshModel& m)
 
 } // namespace
 
+void FilterSkingimPlugin::logAdded(const std::vector<std::pair<int, int>>& added)
+{
+	if (added.empty())
+		return;
+	bool same = true;
+	for (const auto& a : added)
+		same = same && a == added.front();
+	if (same) {
+		log("skingim: added %d layer(s) of %d vertices and %d faces each", int(added.size()),
+			added.front().first, added.front().second);
+		return;
+	}
+	for (size_t i = 0; i < added.size(); ++i)
+		log("skingim: added layer %d of %d: %d vertices, %d faces", int(i + 1), int(added.size()),
+			added[i].first, added[i].second);
+}
+
+void FilterSkingimPlugin::logValues(const QString& filter, const QJsonArray& values)
+{
+	// MeshLab's window does not show the values a filter returns (pymeshlab does): the scalar ones
+	// go to the log as one line, "name: key value, key value, ...".
+	QStringList parts;
+	for (const QJsonValue& v : values) {
+		QJsonArray t = v.toArray();
+		const QString kind = t[1].toString();
+		if (kind == "int" || kind == "bool")
+			parts << t[0].toString() + " " + t[2].toVariant().toString();
+		else if (kind == "float")
+			parts << t[0].toString() + " " + QString::number(t[2].toDouble(), 'g', 6);
+	}
+	if (!parts.isEmpty())
+		log("%s: %s", qUtf8Printable(filter), qUtf8Printable(parts.join(", ")));
+}
+
 FilterSkingimPlugin::FilterSkingimPlugin()
 {
 	try {
@@ -302,6 +336,7 @@ std::map<std::string, QVariant> FilterSkingimPlugin::applyFilter(
 		log(line.toString().toStdString());
 
 	// New layers: float64 (n,3) vertices then int32 (m,3) faces, at the given byte offsets of the blob.
+	std::vector<std::pair<int, int>> added; // vertices, faces of each new layer as MeshLab holds it
 	for (const QJsonValue& v : reply.value("layers").toArray()) {
 		QJsonObject o = v.toObject();
 		const qint64 n = o["n_vertices"].toVariant().toLongLong(), m = o["n_faces"].toVariant().toLongLong();
@@ -329,8 +364,10 @@ std::map<std::string, QVariant> FilterSkingimPlugin::applyFilter(
 			}
 		}
 		mm->updateBoxAndNormals();
+		added.emplace_back(cm.vn, cm.fn);
 	}
 	postConditionMask = MeshModel::MM_NONE;
+	logAdded(added);
 
 	// Output values: [key, kind, value] triples so ints stay ints.
 	std::map<std::string, QVariant> out;
@@ -354,6 +391,7 @@ std::map<std::string, QVariant> FilterSkingimPlugin::applyFilter(
 		else
 			out[key] = QVariant(t[2].toDouble());
 	}
+	logValues(s.name, reply.value("values").toArray());
 	return out;
 }
 

@@ -11,6 +11,9 @@
 
 #include <common/plugins/interfaces/filter_plugin.h>
 
+#include <QJsonArray>
+
+#include <utility>
 #include <vector>
 
 class FilterSkingimPlugin : public QObject, public FilterPlugin
@@ -53,6 +56,8 @@ private:
 	std::vector<Spec> specs;
 	QString loadError;
 	const Spec& spec(ActionIDType id) const;
+	void logAdded(const std::vector<std::pair<int, int>>& added);
+	void logValues(const QString& filter, const QJsonArray& values);
 };
 
 #endif

@@ -7,9 +7,11 @@ export SKINGIM_DATASETS ?= $(SHARED)
 
 .PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean
 
-# Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned)
+# Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
+# X tools of the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
-	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev
+	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev \
+	xvfb xauth xdotool x11-utils x11-apps
 
 setup: system-deps
 	$(PY) -m venv $(VENV)
@@ -19,12 +21,15 @@ setup: system-deps
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:
 	@if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES) >/dev/null; \
+	  apt-get -o DPkg::Lock::Timeout=600 update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq $(APT_PACKAGES) >/dev/null; \
 	else echo "make setup: install these Debian packages first if missing: $(APT_PACKAGES)"; fi
 
-# the MeshLab plugin (plugins/build/libfilter_skingim.so), built against pymeshlab's MeshLab
+# the MeshLab plugin in both flavours: plugins/build/libfilter_skingim_double.so (MeshLab 2025.07d,
+# pymeshlab) and libfilter_skingim_float.so (the stock MeshLab 2025.07; the first build compiles a
+# float libmeshlab-common into ~/.cache/skingim, minutes on 2 cores)
 plugin:
-	bash plugins/build.sh $(abspath $(VPY))
+	bash plugins/build.sh $(abspath $(VPY)) both
 
 test: plugin
 	$(VPY) -m pytest -q
@@ -52,8 +57,9 @@ reproduce:
 update-metrics:
 	$(VPY) -m evaluation.regression --update
 
-# MeshLab GUI smoke test (not in the default CI run; needs xvfb xauth xdotool x11-apps)
-gui-smoke: plugin
+# MeshLab GUI smoke test, float and double MeshLab 2025.07 (not in the default CI run). Installs the X
+# tools it needs (root + apt) or names the missing one before it builds MeshLab (about 10 min once).
+gui-smoke:
 	bash plugins/gui_smoke.sh
 
 # regenerate docs/filters.md from the filter specs

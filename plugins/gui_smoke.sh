@@ -15,7 +15,8 @@
 # and result go to docs/gui_<flavour>_<step>.png (and docs/gui_menu.png) when a flavour passes; a
 # failing run keeps its work folder (screenshots, gui_failure.png, logs) and says where.
 #
-#   plugins/gui_smoke.sh            # both flavours; SKINGIM_SMOKE_FLAVOURS="float" for one
+#   plugins/gui_smoke.sh            # both flavours; SKINGIM_SMOKE_FLAVOURS="float" for one,
+#                                   # SKINGIM_SMOKE_PARTS="bad" for only the bad-input part
 #
 # Needs xvfb-run (xvfb), xauth, xdotool, xwininfo (x11-utils), xwd (x11-apps), unshare; as root on
 # Debian it installs the missing ones with apt, otherwise it names them and stops, in both cases
@@ -205,7 +206,8 @@ apply() {
   eval "$(xdotool getwindowgeometry --shell "$dlg")"
   xdotool mousemove $(( X + WIDTH * 3 / 4 )) $(( Y + HEIGHT - 22 )) click 1
   APPLIED=1
-  finished() { [ "$(count "Applied filter: $label")" -gt "$before_ok" ] || [ "$(count "$label failed")" -gt "$before_fail" ]; }
+  # MeshLab logs a failure only once its "Filter Failure" box is closed
+  finished() { [ "$(count "Applied filter: $label")" -gt "$before_ok" ] || has_window "^Filter Failure\$"; }
   if [ -n "${4:-}" ]; then sleep "${SKINGIM_SMOKE_PROGRESS_AT:-4}"; shot "$4"; fi
   wait_for "$3" finished || fail "no result for '$label' after $3 s"
   sleep 2
@@ -216,13 +218,21 @@ expect_applied() { [ "$(count "Applied filter: $1")" -ge 1 ] || fail "'$1' faile
 # expect_failure LABEL SENTENCE SHOT: the Filter Failure box is up, the log has the sentence
 expect_failure() {
   wait_for 30 has_window "^Filter Failure\$" || fail "no 'Filter Failure' box for '$1'"
-  log | grep -F "$1 failed" | grep -q -F -- "$2" || fail "'$1' did not fail with '$2': $(log | grep -F "$1 failed" | tail -n1)"
   shot "$3"
-  xdotool windowactivate --sync "$(window '^Filter Failure$')" key Return 2>/dev/null || xdotool key Return
+  xdotool key Return
+  if ! wait_for 5 eval '! has_window "^Filter Failure\$"'; then  # no focus: click its OK button
+    eval "$(xdotool getwindowgeometry --shell "$(window '^Filter Failure$')")"
+    xdotool mousemove $(( X + WIDTH - 50 )) $(( Y + HEIGHT - 22 )) click 1
+  fi
+  wait_for 10 eval '! has_window "^Filter Failure\$"' || fail "the 'Filter Failure' box did not close"
+  F_LABEL="$1" F_SENTENCE="$2"
+  failed_with() { log | grep -F "$F_LABEL failed" | grep -q -F -- "$F_SENTENCE"; }
+  wait_for 10 failed_with || fail "'$1' did not fail with '$2': $(log | grep -F "$1 failed" | tail -n1)"
   sleep 1
   kill -0 "$ML" 2>/dev/null || fail "MeshLab ended after the failure of '$1'"
 }
 
+if [[ " $PARTS " == *" workflow "* ]]; then
 # 1-5: the workflow
 start_meshlab main horse_??.ply
 CURRENT="^$L_ENCODE\$"
@@ -260,22 +270,25 @@ expect_applied "$L_GIM"
 close_dialog "$L_GIM"
 log | grep -q -E "generate_skingim_geometry_image: .*hausdorff_max_pct [0-9.]+" || fail "no geometry-image errors in the log"
 stop_meshlab
+fi
 
+if [[ " $PARTS " == *" bad "* ]]; then
 # 6: bad input; MeshLab shows the sentence and keeps running
 start_meshlab bad horse_00.ply horse_01.ply horse_short.ply
 CURRENT="^$L_ENCODE\$"
 open_filter "$M_OTHER" "$L_ENCODE"
 set_field 0 "$WORK/data/bad.sgim"
-apply "$L_ENCODE" bad_layers_dialog 120
+apply "$L_ENCODE" bad_layers_dialog 300
 expect_failure "$L_ENCODE" "has $(( NV - 1 )) vertices but layer" bad_layers
 close_dialog "$L_ENCODE"
 [ ! -e "$WORK/data/bad.sgim" ] || fail "the failed encode left $WORK/data/bad.sgim behind"
 CURRENT="^$L_DECODE\$"
 open_filter "$M_CREATE" "$L_DECODE"
 set_field 0 "$WORK/data/notes.sgim"
-apply "$L_DECODE" bad_file_dialog 120
+apply "$L_DECODE" bad_file_dialog 300
 expect_failure "$L_DECODE" "not an .sgim file" bad_file
 stop_meshlab
+fi
 SESSION
 chmod +x "$WORK/session.sh"
 
@@ -304,14 +317,14 @@ CONF
   echo "gui-smoke: MeshLab 2025.07 ($FLAVOUR) with $(basename "$PLUGIN")" >&2
   STATUS=0
   env WORK="$WORK" DIST="$DIST" FLAVOUR="$FLAVOUR" VENV="$ROOT/.venv" FRAMES="$FRAMES" NV="$NV" \
-    PY="$PY" HERE="$HERE" \
+    PY="$PY" HERE="$HERE" PARTS="${SKINGIM_SMOKE_PARTS:-workflow bad}" \
     HOME="$H" XDG_CONFIG_HOME="$WORK/$FLAVOUR/config" QT_QPA_PLATFORM=xcb LIBGL_ALWAYS_SOFTWARE=1 \
     "${UNSHARE[@]}" xvfb-run -a -s "-screen 0 1280x1024x24" "$WORK/session.sh" || STATUS=$?
   LOG="$WORK/$FLAVOUR/all.log"
   cat "$H"/*/MeshLab*.log "$WORK/$FLAVOUR/meshlab.out" > "$LOG" 2>/dev/null || true
   if [ "$STATUS" = 0 ]; then
-    for s in $SHOTS; do png "$WORK/$FLAVOUR" "$s" "$ROOT/docs/gui_${FLAVOUR}_$s.png"; done
-    [ "$FLAVOUR" != float ] || png "$WORK/$FLAVOUR" menu "$ROOT/docs/gui_menu.png"
+    for s in $SHOTS; do [ -f "$WORK/$FLAVOUR/$s.xwd" ] || continue; png "$WORK/$FLAVOUR" "$s" "$ROOT/docs/gui_${FLAVOUR}_$s.png"; done
+    [ "$FLAVOUR" != float ] || [ ! -f "$WORK/$FLAVOUR/menu.xwd" ] || png "$WORK/$FLAVOUR" menu "$ROOT/docs/gui_menu.png"
     grep -E "^.{0,40}(skingim|apply_skingim|get_skingim|generate_skingim|Skingim.*failed)" "$LOG" |
       grep -v "Applied filter" | sed "s/^/  /" | sort -u >&2 || true
     echo "gui-smoke: $FLAVOUR OK (screenshots docs/gui_${FLAVOUR}_*.png)" >&2

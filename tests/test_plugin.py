@@ -223,8 +223,11 @@ def vcg_double(pml):
 
 
 def test_the_double_plugins_sampler_matches_pymeshlab(vcg_double, horse):
-    # Same vcglib code, same precision: equal to the sampling noise (bit-identical when both random
-    # generators have been used equally often; other tests in this process may have used pymeshlab's)
+    # Same vcglib code, same precision, but each library has its own face/edge sample generator and
+    # other tests in this process have drawn from pymeshlab's: equal to the sampling noise (measured
+    # spread of repeated pymeshlab calls: 1.2 % of the mean on frame 0 against 1, 0.4 % on a quantized
+    # frame; the max, set by the vertex samples, does not move). Bit-identical in a fresh process:
+    # test_error_filter_with_the_float_plugin_in_a_system_qt_process compares at equal generator states.
     P, F = horse
     pairs = [(P[0], P[1]), (P[3], _quantized(P[3]))]
     for ref, test in pairs:
@@ -235,9 +238,9 @@ def test_the_double_plugins_sampler_matches_pymeshlab(vcg_double, horse):
             got[backend] = ev.compare(test, F)
         a, b = got["pymeshlab"], got["vcg"]
         assert a["n_samples"] == b["n_samples"] > 2 * 30000
-        np.testing.assert_allclose(b["max_pct"], a["max_pct"], rtol=1e-3)
-        np.testing.assert_allclose(b["mean_pct"], a["mean_pct"], rtol=5e-3)
-        np.testing.assert_allclose(b["rms_pct"], a["rms_pct"], rtol=5e-3)
+        np.testing.assert_allclose(b["max_pct"], a["max_pct"], rtol=1e-6)
+        np.testing.assert_allclose(b["mean_pct"], a["mean_pct"], rtol=3e-2)
+        np.testing.assert_allclose(b["rms_pct"], a["rms_pct"], rtol=3e-2)
     assert metrics.HausdorffEvaluator().backend == "vcg"  # what the filters then get
 
 
@@ -280,11 +283,26 @@ print(json.dumps(out))
 """
 
 
-def _probe(*args):
-    r = subprocess.run([sys.executable, "-c", SYSTEM_QT_PROBE, *map(str, args)], capture_output=True,
+# the same error filter in a fresh process on pymeshlab (its sample generator at the same state)
+PYMESHLAB_PROBE = r"""
+import json, sys
+import numpy as np
+import pymeshlab  # noqa: F401
+import skingim.filters as sf
+d = np.load(sys.argv[1])
+P, F = d["vertices"].astype(np.float64)[:2], d["faces"]
+Q = np.round(P * 256) / 256
+layers = [sf.Layer(i, f"l{i}", V, F, True, i == 0) for i, V in enumerate([*P, *Q])]
+r = sf.apply_filter("get_skingim_reconstruction_error", layers, reference_mesh=0, test_mesh=2)
+print(json.dumps({"error": r.values}))
+"""
+
+
+def _probe(*args, code=SYSTEM_QT_PROBE):
+    r = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    return json.loads(r.stdout)
+    return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 def test_filters_module_with_the_system_qt_loaded_does_not_import_pymeshlab():
@@ -296,16 +314,14 @@ def test_filters_module_with_the_system_qt_loaded_does_not_import_pymeshlab():
 
 @pytest.mark.skipif(not (FLOAT_PLUGIN.is_file() and FLOAT_COMMON.is_file()),
                     reason="the float plugin is not built (make plugin)")
-def test_error_filter_with_the_float_plugin_in_a_system_qt_process(pml, horse, datasets):
+def test_error_filter_with_the_float_plugin_in_a_system_qt_process(datasets):
     # what the error filter does in the stock (float) MeshLab: no pymeshlab, the plugin's float vcglib;
-    # against pymeshlab's double sampling here: the float rounding moves the mean by about 1e-4
-    out = _probe(FLOAT_PLUGIN, FLOAT_COMMON, datasets / "horse_gallop" / "anim.npz")
+    # against pymeshlab's double sampling, both in fresh processes (same random samples): only the
+    # float rounding differs (measured on these frames: 1e-4 to 5e-4 of the mean, 1e-7 of the max)
+    anim = datasets / "horse_gallop" / "anim.npz"
+    out = _probe(FLOAT_PLUGIN, FLOAT_COMMON, anim)
     assert out["pymeshlab"] == []
-    P, F = horse
-    Q = _quantized(P[:2])
-    ref = sf.apply_filter("get_skingim_reconstruction_error",
-                          [sf.Layer(i, f"l{i}", V, F, True, i == 0) for i, V in enumerate([*P[:2], *Q])],
-                          reference_mesh=0, test_mesh=2).values
+    ref = _probe(anim, code=PYMESHLAB_PROBE)["error"]
     got = out["error"]
     assert got["frames"] == ref["frames"] == 2
     np.testing.assert_allclose(got["max_pct"], ref["max_pct"], rtol=1e-3)

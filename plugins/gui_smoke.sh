@@ -141,7 +141,7 @@ shot() {
 }
 window() { xdotool search --onlyvisible --name "$1" 2>/dev/null | head -n1; }
 has_window() { [ -n "$(window "$1")" ]; }
-APPLIED=0  # filters applied in this MeshLab (the Filters menu then starts with "Apply filter")
+APPLIED=0  # 1 once a filter succeeded in this MeshLab (the Filters menu then starts with "Apply filter")
 
 start_meshlab() {
   SESSION_HOME="$HOME/$1"
@@ -205,11 +205,12 @@ apply() {
   dlg="$(window "^$label\$")"
   eval "$(xdotool getwindowgeometry --shell "$dlg")"
   xdotool mousemove $(( X + WIDTH * 3 / 4 )) $(( Y + HEIGHT - 22 )) click 1
-  APPLIED=1
   # MeshLab logs a failure only once its "Filter Failure" box is closed
   finished() { [ "$(count "Applied filter: $label")" -gt "$before_ok" ] || has_window "^Filter Failure\$"; }
   if [ -n "${4:-}" ]; then sleep "${SKINGIM_SMOKE_PROGRESS_AT:-4}"; shot "$4"; fi
   wait_for "$3" finished || fail "no result for '$label' after $3 s"
+  # "Apply filter" at the top of the Filters menu is enabled once a filter has succeeded
+  [ "$(count "Applied filter: $label")" -le "$before_ok" ] || APPLIED=1
   sleep 2
   shot "$2"
 }

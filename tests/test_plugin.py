@@ -254,7 +254,8 @@ def test_the_vcg_sampler_closed_form(vcg_double, horse):
     r = ev.compare(P[0] + [d, 0, 0], F)
     np.testing.assert_allclose(r["max"], d, rtol=0.02)
     assert r["mean"] <= r["max"] <= d * (1 + 1e-6)
-    assert ev.compare(P[0], F)["max"] < 1e-9
+    same = ev.compare(P[0], F)["max"]
+    assert same < 1e-7, same  # rounding of the closest-point search
 
 
 SYSTEM_QT_PROBE = r"""

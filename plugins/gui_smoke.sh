@@ -326,7 +326,7 @@ CONF
   if [ "$STATUS" = 0 ]; then
     for s in $SHOTS; do [ -f "$WORK/$FLAVOUR/$s.xwd" ] || continue; png "$WORK/$FLAVOUR" "$s" "$ROOT/docs/gui_${FLAVOUR}_$s.png"; done
     [ "$FLAVOUR" != float ] || [ ! -f "$WORK/$FLAVOUR/menu.xwd" ] || png "$WORK/$FLAVOUR" menu "$ROOT/docs/gui_menu.png"
-    grep -E "^.{0,40}(skingim|apply_skingim|get_skingim|generate_skingim|Skingim.*failed)" "$LOG" |
+    grep -E "^LOG: \[[0-9]+\] (skingim|apply_skingim|get_skingim|generate_skingim|Skingim.*failed)" "$LOG" |
       grep -v "Applied filter" | sed "s/^/  /" | sort -u >&2 || true
     echo "gui-smoke: $FLAVOUR OK (screenshots docs/gui_${FLAVOUR}_*.png)" >&2
   else

@@ -158,10 +158,10 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
             raise FormatError(f"the geometry image declares {s['texels']} texels, more than the "
                               f"{lim.max_vertices} vertices allowed (SKINGIM_MAX_VERTICES)")
         s["vertices"] = s["texels"]
-    if ("frames" in poses or "bones" in poses):
+    if "frames" in poses or "bones" in poses:
         if (poses.get("frames"), poses.get("bones")) != (s["frames"], s["bones"]):
-            raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
-                              f"bones, the stream {s['frames']} of {s['bones']}")
+            raise FormatError(f"pose header declares {poses.get('frames')!r} frames of "
+                              f"{poses.get('bones')!r} bones, the stream {s['frames']} of {s['bones']}")
     return s
 
 

@@ -30,16 +30,18 @@ def parse_frames(spec: str | None, k: int) -> tuple[int, int]:
 
 @contextlib.contextmanager
 def naming(path):
-    """Errors raised inside the block name `path` (prefixed when their message does not), and a
-    MemoryError becomes one such line instead of a traceback."""
+    """Errors raised inside the block name `path` (prefixed when their message does not) and stay
+    on one line (a CR or LF from the file is escaped); a MemoryError becomes one such line instead
+    of a traceback."""
     p = str(path)
     try:
         yield
     except SkingimError as exc:
         msg = str(exc)
-        if msg.startswith(p):
+        one = msg.replace("\r", "\\r").replace("\n", "\\n")  # text from the file stays on one line
+        if one == msg and msg.startswith(p):
             raise
-        raise type(exc)(f"{p}: {msg}") from None
+        raise type(exc)(one if one.startswith(p) else f"{p}: {one}") from None
     except MemoryError:
         raise SkingimError(f"{p}: out of memory while decoding (the stream's declared size exceeds "
                            "this machine; see SKINGIM_MAX_* in docs/format.md)") from None

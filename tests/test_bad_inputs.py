@@ -47,7 +47,22 @@ def lib(tmp_path_factory) -> dict:
     root = tmp_path_factory.mktemp("lib")
     sgim = root / "a.sgim"
     encode_animation(anim, sgim, width=32, skinning="lbs", dt=True)
-    return {"sgim": sgim.read_bytes(), "P": anim.P.astype(np.float32), "F": anim.F.astype(np.int32)}
+    out = {"sgim": sgim.read_bytes(), "P": anim.P.astype(np.float32), "F": anim.F.astype(np.int32)}
+    for codec in ("mpeg4q", "mpeg4"):  # their demuxers seek backwards / go through OpenCV
+        encode_animation(anim, root / f"{codec}.sgim", width=32, skinning="lbs", dt=True, codec=codec)
+        out[codec] = (root / f"{codec}.sgim").read_bytes()
+    return out
+
+
+def _video_cut(lib: dict, codec: str, n: int, dst: Path) -> None:
+    """The stream of `codec` with its DT video member cut to n bytes (digest rewritten)."""
+    src = dst.with_suffix(".src")
+    src.write_bytes(lib[codec])
+    with ContainerReader(src) as r, ContainerWriter(dst, r.manifest) as w:
+        for name in r.names():
+            data = r.read(name)
+            w.add(name, data[:n] if name == "dt_video" else data, section=r.section(name))
+    src.unlink()
 
 
 def _npz(path: Path, lib: dict, **override) -> None:
@@ -131,6 +146,10 @@ CASES = {
     "decode_overflowing_scale": (lambda w, lib: _rewrite_manifest(
         lib["sgim"], w / "big.sgim", lambda m: {**m, "model": {**m["model"], "size": [-1.7e308] * 3}}),
         ["decode", "big.sgim", "-o", "out"], "big.sgim: manifest model.size[0] = -1.7e+308 is beyond"),
+    "decode_mpeg4q_empty_video": (lambda w, lib: _video_cut(lib, "mpeg4q", 0, w / "q.sgim"),
+                                  ["decode", "q.sgim", "-o", "out"], "q.sgim: "),
+    "decode_mpeg4_cut_video": (lambda w, lib: _video_cut(lib, "mpeg4", 17, w / "c.sgim"),
+                               ["decode", "c.sgim", "-o", "out"], "c.sgim: mpeg4 video stream"),
     "decode_frames_outside": (lambda w, lib: (w / "a.sgim").write_bytes(lib["sgim"]),
                               ["decode", "a.sgim", "-o", "out", "--frames", "7:9"], "a.sgim"),
     "decode_frames_garbage": (lambda w, lib: (w / "a.sgim").write_bytes(lib["sgim"]),

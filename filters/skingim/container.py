@@ -301,12 +301,13 @@ class _MemberReader(io.RawIOBase):
         return self._pos
 
     def seek(self, offset, whence=io.SEEK_SET):
-        base = {io.SEEK_SET: 0, io.SEEK_CUR: self._pos, io.SEEK_END: self._size}[whence]
-        pos = base + offset
-        if pos < 0:
-            raise ValueError("negative seek position")
-        self._pos = pos
-        return pos
+        base = {io.SEEK_SET: 0, io.SEEK_CUR: self._pos, io.SEEK_END: self._size}.get(whence)
+        if base is None:  # e.g. FFmpeg's AVSEEK_SIZE probe: not a position
+            return self._pos
+        # A seek before the start lands on the start: a demuxer probing a damaged stream may ask,
+        # and an exception raised inside PyAV's I/O callback is printed to stderr, not raised.
+        self._pos = max(0, base + offset)
+        return self._pos
 
     def readinto(self, b):
         n = max(0, min(len(b), self._size - self._pos))

@@ -44,6 +44,8 @@ import numpy as np
 
 # SVT-AV1 logs banner lines to stderr at its default level; keep errors only unless the user asks.
 os.environ.setdefault("SVT_LOG", "1")
+# OpenCV logs warnings on stderr for a stream it cannot open; errors only (we report them ourselves).
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 from skingim.errors import FormatError, SkingimError
 

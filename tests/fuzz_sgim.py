@@ -38,6 +38,7 @@ if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
 
 PEAK_BUDGET = 300 << 20  # bytes traced per example
+BATCH = 10  # examples per target between two looks at the clock
 EXITS: collections.Counter = collections.Counter()  # (target, exit code) -> examples
 SEEDS = [("svtav1", "original"), ("svtav1", "gim"), ("ffv1", "original"), ("vp9", "gim"),
          ("x265", "original"), ("mpeg4q", "gim"), ("mpeg4", "original")]
@@ -244,14 +245,14 @@ def run(seconds: float, corpus_dir: Path | None = None, log=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="skingim-fuzz-") as tmp:
         tmp = Path(tmp)
         corpus = build_corpus(corpus_dir or tmp)
-        fuzz_bytes, fuzz_hostile = make_tests(corpus, tmp, examples=25)
+        fuzz_bytes, fuzz_hostile = make_tests(corpus, tmp, examples=BATCH)
         counts = {"bytes": 0, "hostile": 0, "seeds": len(corpus)}
         t_end = time.monotonic() + seconds
         while time.monotonic() < t_end:
             fuzz_bytes()
-            counts["bytes"] += 25
+            counts["bytes"] += BATCH
             fuzz_hostile()
-            counts["hostile"] += 25
+            counts["hostile"] += BATCH
             if log is not None:
                 log(f"fuzz: {counts['bytes']} byte mutations, {counts['hostile']} hostile files, "
                     f"{max(0.0, t_end - time.monotonic()):.0f} s left")

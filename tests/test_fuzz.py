@@ -16,7 +16,7 @@ def test_fuzz_reader_and_decoder(tmp_path):
     seconds = float(os.environ.get("SKINGIM_FUZZ_SECONDS", 60))
     counts = fuzz_sgim.run(seconds, corpus_dir=tmp_path)
     assert counts["seeds"] >= 5  # every codec of this build has a seed
-    assert counts["bytes"] >= 25 and counts["hostile"] >= 25
+    assert counts["bytes"] >= 10 and counts["hostile"] >= 10
     # the byte mutations are nearly all refused; some hostile files decode (edits the decoder may
     # accept, e.g. a changed fps), most are refused with one line
     assert counts.get("bytes_exit_2", 0) > 0.9 * counts["bytes"]

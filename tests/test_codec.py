@@ -130,7 +130,7 @@ def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
         Y = np.stack(list(dec.frames()))
         Ys = np.stack(list(dec.frames(dt=False)))
         ids = _one_hot_vertices(dec)
-        step = 2 * dec.scales.max() / 65535
+        step = 2 * max(dec.segment(s.index).scales.max() for s in dec.reader.segments) / 65535
     assert len(ids) > 50
     diag = anim.bbox_diagonal()
     err = np.linalg.norm(Y[:, ids] - anim.P[:, ids], axis=2).max()

@@ -114,7 +114,8 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
         s["pose_bits"] = _int(m, "stream.poses.bits", 1, 16)
     if "order" in poses:
         _int(m, "stream.poses.order", 1, 2)
-    if poses.get("mode") not in ("quat16", "affine32") or poses.get("compression") not in ("lzma", "zlib"):
+    method = poses.get("compression", "lzma")  # per segment (its header); checked when present
+    if poses.get("mode") not in ("quat16", "affine32") or method not in ("lzma", "zlib"):
         raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
                           f"{poses.get('compression')!r}")
     s["strip_triangles"] = _int(m, "rest.strip_triangles", 0, 2 * H * W)
@@ -139,8 +140,8 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
             raise FormatError(f"the geometry image declares {s['texels']} texels, more than the "
                               f"{lim.max_vertices} vertices allowed (SKINGIM_MAX_VERTICES)")
         s["vertices"] = s["texels"]
-    if ("frames" in poses or "bones" in poses):
-        if (poses.get("frames"), poses.get("bones")) != (s["frames"], s["bones"]):
+    if ("frames" in poses or "bones" in poses):  # a segmented stream's manifest has no frames here
+        if (poses.get("frames", s["frames"]), poses.get("bones")) != (s["frames"], s["bones"]):
             raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
                               f"bones, the stream {s['frames']} of {s['bones']}")
     return s
@@ -236,10 +237,38 @@ def bounded_decompress(data: bytes, max_size: int, what: str, method: str = "lzm
     return b"".join(out) if keep else b""
 
 
-def preflight(path, limits: Limits | None = None) -> dict:
+def _check_segment(r, sg, s: dict, m: dict, valid) -> None:
+    """Bounds of one segment's members: the declared shapes with the segment's frame count and its
+    own pose header."""
+    import json
+
+    from skingim.codec.manifest import segment_member
+
+    names = r.segment(sg.index)
+    try:
+        head = json.loads(r.read(segment_member(sg.index, "header"), max_size=1 << 20).decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise FormatError(f"segment {sg.index} header is not JSON ({e})") from None
+    if not isinstance(head, dict) or not isinstance(head.get("poses"), dict):
+        raise FormatError(f"segment {sg.index} header is not an object with poses")
+    ms = dict(m, stream=dict(m.get("stream", {}), poses=head["poses"]))
+    for base, (kind, size, exact) in member_bounds(dict(s, frames=sg.frames), ms, valid).items():
+        name = segment_member(sg.index, base)
+        if name not in names:
+            continue
+        if kind == "raw":
+            if r.size(name) != size:
+                raise FormatError(f"member {name!r} holds {r.size(name)} bytes, expected {size}")
+            continue
+        bounded_decompress(r.read(name), size, f"member {name!r}", kind, keep=False, exact=exact)
+
+
+def preflight(path, limits: Limits | None = None, segments: bool = True) -> dict:
     """Check a stream file before decoding: container integrity, declared shapes against `limits`,
     and every compressed member's expansion against its bound (expanded in 1 MiB pieces, output
-    discarded; memory stays constant). Returns the declared shapes.
+    discarded; memory stays constant). With segments=False only the rest package is checked (a
+    reader of a few frames does not read every segment; the member decoders bound what they expand).
+    Returns the declared shapes.
 
     Raises FormatError (message starting with the path) on the first problem.
     """
@@ -267,6 +296,8 @@ def preflight(path, limits: Limits | None = None) -> dict:
                         raise FormatError(f"member {name!r} holds {r.size(name)} bytes, expected {size}")
                     continue
                 bounded_decompress(r.read(name), size, f"member {name!r}", kind, keep=False, exact=exact)
+            for sg in r.segments if segments else []:
+                _check_segment(r, sg, s, m, valid)
         except FormatError as exc:
             msg = str(exc)
             raise FormatError(msg if msg.startswith(p) else f"{p}: {msg}") from None

@@ -15,13 +15,18 @@ texels t_jc (the ``vertex_map`` member), and the corrections apply to the output
 Seam texels are single texels shared by both charts of a seam, so every seam vertex decodes to one
 position whatever the lossy video does to it.
 
-Frames are produced one by one (`frames`); memory does not depend on the frame count beyond the
-poses and scales (a few dozen bytes per bone and frame).
+The stream is read segment by segment (`segment`): each segment's poses, scales and corrections
+are decoded when its first frame is asked for and only the current segment is kept, and its video
+is decoded from its own key frame, so `frames(start, stop)` reads the rest package and the segments
+overlapping start:stop only, and memory does not depend on the frame count. A file cut off inside
+its segments decodes the frames of its whole segments (`available_frames`); asking for a later
+frame raises a FormatError saying where the file ends.
 """
 
 from __future__ import annotations
 
 import base64
+import json
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,7 +35,7 @@ import numpy as np
 
 from skingim.codec.corrections import Corrections
 from skingim.codec.faces import decode_faces
-from skingim.codec.manifest import Manifest
+from skingim.codec.manifest import Manifest, segment_member
 from skingim.codec.maps import decode_map
 from skingim.codec.mask import decode_mask
 from skingim.codec.poses import decode_poses
@@ -73,12 +78,9 @@ class Decoder:
             if idx.size and idx.max() >= b:
                 raise FormatError("index skinning map refers to a bone beyond the skeleton")
             self.skinner = TexelSkinner(X, idx, w, b, m.skinning, self._centers(gi, X, idx, w, cor))
-            self.R, self.T, self.q = decode_poses(self.reader.read(m.poses["member"]), m.poses)
-            if self.R.shape[:2] != (k, b):
-                raise FormatError(f"poses are {self.R.shape[:2]}, expected ({k}, {b})")
             self.n_frames, self.fps, self.connectivity = k, m.video.fps, m.connectivity
             self.video = self.manifest["video"]
-            self.scales = decode_scales(self.reader.read("dt_scales"), k)
+            self._check_segments()
             self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
             if m.original is not None:
                 o = m.original
@@ -86,13 +88,8 @@ class Decoder:
                                                  o.faces)
                 self.map = decode_vertex_map(self.reader.read("vertex_map"), o.vertices, self.lin, order)
                 self.n_vertices = o.vertices
-            self.fixes = self.fix_domain = None
-            if m.corrections is not None:
-                fx = m.corrections
-                self.fix_domain = fx.domain
-                bound = self.n_vertices if fx.domain == "vertex" else len(self.lin)
-                self.fixes = Corrections(self.reader.read(fx.member), k, bound, fx.step,
-                                         temporal=fx.prediction == "previous-frame")
+            self.fix_domain = m.corrections.domain if m.corrections is not None else None
+            self._seg: tuple | None = None  # the last segment decoded: (index, _SegmentData)
         except FormatError as exc:
             msg = str(exc)
             raise FormatError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
@@ -112,10 +109,43 @@ class Decoder:
 
         return orcs_centers(X, gi.faces(), (idx, w))
 
+    def _check_segments(self):
+        """The container's segments against the manifest's segmentation (a cut-off file has fewer)."""
+        m, segs = self.header, self.reader.segments
+        if self.reader.complete and len(segs) != m.segment_count:
+            raise FormatError(f"{len(segs)} segments, the manifest declares {m.segment_count}")
+        for sg in segs:
+            want = min(m.segment_frames, self.n_frames - sg.first)
+            if sg.frames != want or sg.index >= m.segment_count:
+                raise FormatError(f"segment {sg.index} holds frames {sg.first}:{sg.stop}, the manifest "
+                                  f"{sg.first}:{sg.first + want}")
+
+    @property
+    def available_frames(self) -> int:
+        """Frames held by the whole segments of the file (n_frames unless the file was cut off)."""
+        segs = self.reader.segments
+        return segs[-1].stop if segs else 0
+
+    def segment(self, i: int) -> _SegmentData:
+        """The decoded poses, scales and corrections of segment i (only the last one is kept)."""
+        if self._seg is not None and self._seg[0] == i:
+            return self._seg[1]
+        try:
+            names = self.reader.segment(i)
+            data = _SegmentData(self.reader, i, self.header, names, self.n_vertices, len(self.lin))
+        except FormatError as exc:
+            msg = str(exc)
+            raise FormatError(msg if msg.startswith(str(self.path)) else f"{self.path}: {msg}") from None
+        except (ValueError, TypeError, KeyError, IndexError) as exc:
+            raise FormatError(f"{self.path}: malformed segment {i} ({type(exc).__name__}: {exc})") from None
+        self._seg = (i, data)
+        return data
+
     # ---------------------------------------------------------------------------------------------
     def skinned(self, k: int) -> np.ndarray:
         """(nv,3) skinned texel positions of frame k (no DT)."""
-        return self.skinner(self.R[k], self.T[k], None if self.q is None else self.q[k])
+        sd = self.segment(self.reader.segment_of(k))
+        return sd.skinned(self.skinner, k - sd.first)
 
     def _out(self, Y: np.ndarray) -> np.ndarray:
         return Y if self.map is None else self.map @ Y
@@ -130,23 +160,32 @@ class Decoder:
         start = int(start)
         if not (0 <= start <= stop <= k):
             raise SkingimError(f"frame range {start}:{stop} outside 0:{k}")
+        if stop > self.available_frames:
+            self.reader.segment_of(stop - 1)  # FormatError: the file was cut off before that frame
+        for sg in self.reader.segments:
+            if sg.stop > start and sg.first < stop:
+                yield from self._segment_frames(sg.index, max(start, sg.first), min(stop, sg.stop), dt)
+
+    def _segment_frames(self, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
+        """Frames start..stop-1 of segment i: its video is decoded from its key frame on."""
+        sd = self.segment(i)
         if not dt:
             for f in range(start, stop):
-                yield self._out(self.skinned(f))
+                yield self._out(sd.skinned(self.skinner, f - sd.first))
             return
         v = self.header.video
-        stream = self.reader.open_stream(v.member)
+        stream = self.reader.open_stream(segment_member(i, v.member))
         gen = decode_video(stream, v.codec, v.shape)
-        fixes = self.fixes.frames() if self.fixes is not None else None
+        fixes = sd.fixes.frames() if sd.fixes is not None else None
         try:
-            f = 0
+            f = sd.first
             for img in gen:
                 if f >= stop:
                     break
                 fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
                 if f >= start:
                     D = img.reshape(-1, 3)[self.lin]
-                    Y = self.skinned(f) + (D - 0.5) * (2.0 * self.scales[f])
+                    Y = sd.skinned(self.skinner, f - sd.first) + (D - 0.5) * (2.0 * sd.scales[f - sd.first])
                     if fix is not None and self.fix_domain == "texel":
                         Y[fix[0]] += fix[1]
                     Y = self._out(Y)
@@ -155,7 +194,8 @@ class Decoder:
                     yield Y
                 f += 1
             if f < stop:
-                raise FormatError(f"{self.path}: DT video holds {f} frames, expected {k}")
+                raise FormatError(f"{self.path}: the DT video of segment {i} holds {f - sd.first} frames, "
+                                  f"expected {sd.frames}")
         finally:
             gen.close()
             stream.close()
@@ -168,6 +208,36 @@ class Decoder:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class _SegmentData:
+    """The decoded small members of one segment: poses, DT scales, corrections (frame-local)."""
+
+    def __init__(self, reader, i: int, m: Manifest, names: list, n_vertices: int, n_texels: int):
+        want = [segment_member(i, n) for n in m.segment_members()]
+        if names != want:
+            raise FormatError(f"segment {i} holds members {names}, expected {want}")
+        head = json.loads(reader.read(segment_member(i, "header"), max_size=1 << 20).decode("utf-8"))
+        seg = reader.segments[i]
+        if not isinstance(head, dict) or (head.get("first"), head.get("frames")) != (seg.first, seg.frames):
+            raise FormatError(f"segment {i} header does not match frames {seg.first}:{seg.stop}")
+        self.first, self.frames = seg.first, seg.frames
+        ph = dict(head["poses"])
+        if ph.get("frames") != seg.frames or ph.get("bones") != m.skeleton.bones:
+            raise FormatError(f"segment {i} poses are {ph.get('frames')} frames of {ph.get('bones')} "
+                              f"bones, expected {seg.frames} of {m.skeleton.bones}")
+        self.R, self.T, self.q = decode_poses(reader.read(segment_member(i, "poses")), ph)
+        self.scales = decode_scales(reader.read(segment_member(i, "dt_scales")), seg.frames)
+        self.fixes = None
+        if m.corrections is not None:
+            fx = m.corrections
+            bound = n_vertices if fx.domain == "vertex" else n_texels
+            self.fixes = Corrections(reader.read(segment_member(i, fx.member)), seg.frames, bound, fx.step,
+                                     temporal=fx.prediction == "previous-frame")
+
+    def skinned(self, skinner, f: int) -> np.ndarray:
+        """Skinned texels of the segment's frame f (frame-local index)."""
+        return skinner(self.R[f], self.T[f], None if self.q is None else self.q[f])
 
 
 def read_rest_package(reader, m: Manifest):

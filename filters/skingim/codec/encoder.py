@@ -10,15 +10,14 @@ modules of `skingim.codec`; the manifest in `skingim.codec.manifest`.
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
+import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from skingim.animation import Animation
-from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video
+from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video, segment_member
 from skingim.codec.scales import encode_scales
 from skingim.codec.settings import EncodeSettings
 from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
@@ -29,7 +28,7 @@ from skingim.errors import SkingimError
 from skingim.metrics import bpvf, ply_frame_bytes, stream_kBps
 from skingim.progress import null_progress
 
-__all__ = ["encode_animation", "rate_summary"]
+__all__ = ["encode_animation", "rate_summary", "segment_header"]
 
 
 def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
@@ -58,24 +57,9 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     sk = skeleton_stage(anim, s, report, decompose_params)
     rest = rest_stage(anim, s, box, sk, report)
     seconds_static = time.perf_counter() - t0
-    fd, tmp_video = tempfile.mkstemp(prefix=".sgim-video-", dir=out_path.parent)
-    os.close(fd)
-    try:
-        st = stream_stage(anim, s, box, sk.skel, rest, tmp_video, report)
-        manifest = _manifest(anim, s, box, sk, rest, st)
-        with ContainerWriter(out_path, manifest.to_json()) as cw:
-            for name, data in rest.members.items():
-                cw.add(name, data)
-            cw.add("poses", st.pose_bytes, section="stream")
-            with cw.add_stream("dt_video") as member, open(tmp_video, "rb") as fh:
-                while chunk := fh.read(1 << 20):
-                    member.write(chunk)
-            cw.add("dt_scales", encode_scales(st.scales), section="stream")
-            if st.fix_bytes is not None:
-                cw.add("dt_fix", st.fix_bytes, section="stream")
-    finally:
-        if os.path.exists(tmp_video):
-            os.remove(tmp_video)
+    st = stream_stage(anim, s, box, sk.skel, rest, report)
+    manifest = _manifest(anim, s, box, sk, rest, st)
+    _write(out_path, manifest, rest, st)
     with ContainerReader(out_path) as r:
         summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, anim.n_frames,
                                manifest.video.fps)
@@ -90,13 +74,34 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     return summary
 
 
+def _write(out_path, manifest: Manifest, rest: RestStage, st: StreamStage) -> None:
+    """The container: the manifest, the rest members, then one segment per `StreamSegment`."""
+    with ContainerWriter(out_path, manifest.to_json()) as cw:
+        for name, data in rest.members.items():
+            cw.add(name, data)
+        for i, seg in enumerate(st.segments):
+            cw.begin_segment(seg.first, seg.frames)
+            members = {"header": segment_header(seg), "poses": seg.pose_bytes, "dt_video": seg.video,
+                       "dt_scales": encode_scales(seg.scales)}
+            if seg.fix_bytes is not None:
+                members["dt_fix"] = seg.fix_bytes
+            for name in manifest.segment_members():
+                cw.add(segment_member(i, name), members[name], section="stream")
+
+
+def segment_header(seg) -> bytes:
+    """Member ``header`` of a segment: compact sorted JSON of its frames and its pose header (the
+    quantization range and prediction chosen for its own frames)."""
+    return json.dumps({"first": seg.first, "frames": seg.frames, "poses": seg.pose_header},
+                      sort_keys=True, separators=(",", ":")).encode("utf-8")
+
+
 def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
               st: StreamStage) -> Manifest:
     gi, skel, k = rest.gi, sk.skel, anim.n_frames
     b = skel.n_bones
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
-    members = list(rest.members) + ["poses", "dt_video", "dt_scales"]
-    members += ["dt_fix"] if st.fix_bytes is not None else []
+    members = list(rest.members)
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
         position_bits=int(s.position_bits), strip_triangles=int(len(gi.strip)),
@@ -110,7 +115,8 @@ def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: 
         poses={"member": "poses", **st.pose_header}, dt=st.dt, connectivity=s.connectivity,
         source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
                 "fps": fps, "diag": box.diag},
-        members=members, corrections=None if st.fix_info is None else Corrections(**st.fix_info),
+        members=members, segment_frames=st.segments[0].frames, segment_count=len(st.segments),
+        corrections=None if st.fix_info is None else Corrections(**st.fix_info),
         original=None if rest.original is None else Original(**rest.original),
         metadata={"tool": "skingim", "width": rest.width, "skeleton_source": sk.source,
                   "scale_quantile": s.scale_quantile, "quality_search": st.search})

@@ -3,7 +3,7 @@
 `Manifest.to_json` gives the dict the container stores (JSON, sorted keys); `Manifest.from_json`
 reads one back and raises FormatError naming the first missing or malformed entry. Sections:
 
-``format`` "skingim.sgim", ``format_version`` 2; ``gim`` the geometry image's main dict without its
+``format`` "skingim.sgim", ``format_version`` 3; ``gim`` the geometry image's main dict without its
 seam tables (those are the ``seam`` member); ``rest`` position bits, strip / excluded-cell counts
 and encodings; ``model`` the quantization box; ``skeleton`` bones, names, parents, source;
 ``skinning`` method, map bits, centers; ``textures`` the texture members; ``video`` the DT video
@@ -11,7 +11,10 @@ and encodings; ``model`` the quantization box; ``skeleton`` bones, names, parent
 corrections (``dt_fix``: step, threshold, domain, prediction); ``dt``; ``connectivity``;
 ``original`` (connectivity "original": counts and encodings of ``faces`` / ``vertex_map``);
 ``source`` the input's counts, fps and diagonal; ``metadata`` (informative only); ``members`` the
-member names in container order.
+rest member names in container order; ``segments`` the segmentation of the stream: ``frames`` per
+segment (the last may hold fewer), ``count``, the ``members`` of every segment (``header``,
+``poses``, ``dt_video``, ``dt_scales`` [, ``dt_fix``]), each stored as ``s<index>/<member>``
+(`segment_member`). Version 2 had one member per signal and no segments.
 """
 
 from __future__ import annotations
@@ -20,10 +23,17 @@ from dataclasses import dataclass, field
 
 from skingim.errors import FormatError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "Manifest", "Skeleton", "Video", "Corrections", "Original"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "Manifest", "Skeleton", "Video", "Corrections", "Original",
+           "segment_member"]
 
 FORMAT = "skingim.sgim"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+SEGMENT_MEMBERS = ("header", "poses", "dt_video", "dt_scales", "dt_fix")
+
+
+def segment_member(index: int, name: str) -> str:
+    """The container name of segment `index`'s member `name` ("s12/dt_video")."""
+    return f"s{int(index)}/{name}"
 
 
 def _get(m, *keys, default=KeyError):
@@ -114,6 +124,8 @@ class Manifest:
     connectivity: str
     source: dict
     members: list
+    segment_frames: int
+    segment_count: int
     corrections: Corrections | None = None
     original: Original | None = None
     metadata: dict = field(default_factory=dict)
@@ -122,6 +134,10 @@ class Manifest:
         out = [("mcgim", self.position_bits, "pred-lzma"), ("ism", self.map_bits, "planes-lzma"),
                ("wsm", self.map_bits, "planes-lzma")]
         return out + ([("cor", 16, "pred-lzma")] if "cor" in self.members else [])
+
+    def segment_members(self) -> list[str]:
+        """The members every segment holds, in container order."""
+        return list(SEGMENT_MEMBERS[:4]) + (["dt_fix"] if self.corrections is not None else [])
 
     def to_json(self) -> dict:
         H, W = self.video.shape
@@ -142,6 +158,8 @@ class Manifest:
             "video": self.video.to_json(), "stream": stream, "dt": self.dt,
             "connectivity": self.connectivity, "source": self.source, "metadata": self.metadata,
             "members": self.members,
+            "segments": {"frames": self.segment_frames, "count": self.segment_count,
+                         "members": self.segment_members()},
         }
         if self.original is not None:
             out["original"] = self.original.to_json()
@@ -155,8 +173,10 @@ class Manifest:
             fmt = m.get("format") if isinstance(m, dict) else None
             raise FormatError(f"{path}: not a skingim animation stream (format {fmt!r})")
         if m.get("format_version") != FORMAT_VERSION:
+            old = " (version 2 streams are not segmented; encode the source again)" \
+                if m.get("format_version") == 2 else ""
             raise FormatError(f"{path}: unsupported stream version {m.get('format_version')!r} "
-                              f"(this build reads {FORMAT_VERSION})")
+                              f"(this build reads {FORMAT_VERSION}){old}")
         try:
             return cls._parse(m)
         except FormatError as exc:
@@ -197,6 +217,12 @@ class Manifest:
         members = _get(m, "members")
         if not isinstance(members, list):
             raise FormatError("manifest entry members is malformed")
+        seg_frames = _typed(_get(m, "segments", "frames"), int, "segments.frames")
+        seg_count = _typed(_get(m, "segments", "count"), int, "segments.count")
+        k = video.frames
+        if seg_frames < 1 or seg_count != -(-k // seg_frames):
+            raise FormatError(f"manifest segments ({seg_count} of {seg_frames} frames) do not cover the "
+                              f"{k} frames")
         return cls(
             gim=dict(_get(m, "gim")),
             position_bits=_typed(_get(rp, "position_bits"), int, "rest.position_bits"),
@@ -210,4 +236,5 @@ class Manifest:
             skinning=str(_get(sk, "method")), map_bits=_typed(_get(sk, "map_bits"), int, "skinning.map_bits"),
             centers=sk.get("centers"), video=video, poses=dict(_get(m, "stream", "poses")),
             dt=bool(m.get("dt", True)), connectivity=connectivity, source=dict(m.get("source", {})),
-            members=members, corrections=corr, original=original, metadata=dict(m.get("metadata") or {}))
+            members=members, segment_frames=seg_frames, segment_count=seg_count,
+            corrections=corr, original=original, metadata=dict(m.get("metadata") or {}))

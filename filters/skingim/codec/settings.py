@@ -167,6 +167,12 @@ class EncodeSettings:
         "the decomposition fits its weights on at most this many evenly spaced frames; 0: "
         "1.2 million vertex-frames, at least 100 frames", "int", 2, 1_000_000, off=0, advanced=True)
 
+    segment_seconds: float | None = _opt(
+        1.0, "Segment seconds",
+        "length of the stream's segments, each decodable on its own given the rest package (a player "
+        "starts after the first and seeks to any); 0: one segment", "float", 0, 86400, off=0,
+        advanced=True)
+
     def __post_init__(self):
         if isinstance(self.dt, bool):  # the Python API also takes dt=True / False
             object.__setattr__(self, "dt", "on" if self.dt else "off")
@@ -221,6 +227,12 @@ class EncodeSettings:
 
     def default_quality(self) -> int | None:
         return self.quality if self.quality is not None else DEFAULT_QUALITY.get(self.codec)
+
+    def segment_frames(self, fps: float, k: int) -> int:
+        """Frames per stream segment: `segment_seconds` of frames at `fps` (at least 1), or all k."""
+        if not self.segment_seconds:  # None (the off value 0 from the CLI) or 0 from Python
+            return max(int(k), 1)
+        return max(1, min(int(k), int(round(float(self.segment_seconds) * float(fps)))))
 
 
 def _check(name: str, value, opt: Option) -> None:

@@ -89,30 +89,26 @@ def run(args) -> dict:
     else:
         out = claim_frame_folder(args.output, inputs=[args.input])
     with naming(args.input):
-        preflight(args.input)  # integrity, declared shapes and member expansion, before any allocation
+        # integrity, declared shapes and rest member expansion, before any allocation; the segments
+        # are verified as they are read, and only those of --frames are
+        preflight(args.input, segments=False)
         return _decode(args, out, fmt)
 
 
 def _decode(args, out: Path, fmt: str) -> dict:
     import time
 
-    import numpy as np
-
-    from skingim.animation import Animation
     from skingim.decoder import Decoder
-    from skingim.io import write_npz
+    from skingim.io import write_npz_frames
     from skingim.outputs import atomic_file
 
     with Decoder(args.input) as d:
         start, stop = parse_frames(args.frames, d.n_frames)
         t0 = time.perf_counter()
         frames = d.frames(start, stop, dt=not args.no_dt)
-        if fmt == "npz":  # one array: frames are gathered (float32, as the npz schema)
-            P = np.stack([f.astype(np.float32) for f in frames])
-            anim = Animation(P=P, F=d.faces, fps=d.fps, name=str(args.input))
+        if fmt == "npz":  # one (k,n,3) float32 array, written frame by frame
             with atomic_file(out) as fh:
-                write_npz(anim, fh)
-            count = len(P)
+                count = write_npz_frames(frames, stop - start, d.n_vertices, d.faces, d.fps, fh)
         else:  # frame files are streamed: memory does not grow with the frame count
             count = _write_folder(frames, d.faces, out, fmt, stop - start)
         seconds = time.perf_counter() - t0

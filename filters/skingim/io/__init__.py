@@ -23,7 +23,7 @@ from skingim.io.obj import format_obj, parse_obj
 from skingim.io.ply import format_ply, parse_ply
 
 __all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key", "check_fps",
-           "require_surface", "write_npz"]
+           "require_surface", "write_npz", "write_npz_frames"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
@@ -442,6 +442,32 @@ def save_animation(anim: Animation, path, format: str | None = None, *, precisio
             # Outside the frame folder naming: the reader takes a 'rest' stem as the rest mesh.
             folder.write(f"rest.{fmt}", data)
     return path
+
+
+def write_npz_frames(frames, k: int, n: int, F: np.ndarray, fps: float, fh) -> int:
+    """Write frames (an iterable of (n,3) arrays, k of them) to the open binary file `fh` in the
+    shared npz schema, one frame at a time: the vertices member is a deflated .npy whose header
+    declares (k, n, 3) float32, so memory does not grow with k. Returns the frames written
+    (SkingimError when the iterable holds other than k)."""
+    import zipfile as zf
+
+    count = 0
+    with zf.ZipFile(fh, "w", compression=zf.ZIP_DEFLATED) as z:
+        with z.open("vertices.npy", "w", force_zip64=True) as m:
+            np.lib.format.write_array_header_1_0(
+                m, {"descr": "<f4", "fortran_order": False, "shape": (int(k), int(n), 3)})
+            for V in frames:
+                V = np.ascontiguousarray(V, dtype="<f4")
+                if V.shape != (n, 3) or count >= k:
+                    raise SkingimError(f"frame {count}: shape {V.shape} or count beyond the {k} declared")
+                m.write(V.tobytes())
+                count += 1
+        if count != k:
+            raise SkingimError(f"{count} frames written, {k} declared")
+        for name, arr in (("faces", np.asarray(F, dtype=np.int32)), ("fps", np.float64(fps))):
+            with z.open(f"{name}.npy", "w") as m:
+                np.lib.format.write_array(m, np.asanyarray(arr), allow_pickle=False)
+    return count
 
 
 def write_npz(anim: Animation, fh) -> None:

@@ -12,6 +12,11 @@ Per frame f:
   vertices with connectivity "original") whose error still exceeds the threshold tau
   (`skingim.codec.corrections`), so the video can run at a coarse quality.
 
+The stream is cut into segments of `EncodeSettings.segment_frames` frames, each decodable given the
+rest package alone: its own pose member (the temporal prediction restarts), its own DT video (a key
+frame first), scales and corrections (the previous-frame prediction restarts). A segment's poses
+are quantized over its own translation range, and the closed loop skins with them.
+
 ``target_error`` also picks the video quality: five qualities across the codec's range are encoded
 with their corrections and the one with the fewest bytes wins. With ``dt="auto"`` and corrections,
 the stream without a DT video (a constant image; skinning plus corrections) is one more candidate.
@@ -19,6 +24,7 @@ the stream without a DT video (a constant image; skinning plus corrections) is o
 
 from __future__ import annotations
 
+import io
 import time
 from dataclasses import dataclass
 
@@ -31,17 +37,28 @@ from skingim.codec.settings import EncodeSettings
 from skingim.codec.stages.rest import Box, RestStage
 from skingim.video import CODECS, decode_video, encode_video, fill_invalid
 
-__all__ = ["StreamStage", "stream_stage"]
+__all__ = ["StreamSegment", "StreamStage", "segment_bounds", "stream_stage"]
 
 SEARCH_POINTS = (0.3, 0.5, 0.7, 0.85, 1.0)  # target error: qualities tried, fractions of the codec's range
 
 
 @dataclass
-class StreamStage:
+class StreamSegment:
+    """The members of one segment: frames [first, first + frames)."""
+
+    first: int
+    frames: int
     pose_bytes: bytes
     pose_header: dict
-    scales: np.ndarray  # (k,3) float32 DT scales
+    video: bytes
+    scales: np.ndarray  # (frames,3) float32 DT scales
     fix_bytes: bytes | None
+
+
+@dataclass
+class StreamStage:
+    segments: list  # StreamSegment, in frame order
+    pose_header: dict  # the fields common to every segment's pose header
     fix_info: dict | None  # the manifest's stream.dt_fix
     quality: int | None
     dt: bool
@@ -64,13 +81,25 @@ class _Frames:
         return target - self.skinned(f)
 
 
-def _poses(skel: Skeleton, V: np.ndarray, bits: int):
-    """Poses with the weighted bone centers (rest) as translation origins, and their decoding."""
+def _poses(skel: Skeleton, V: np.ndarray, bits: int, bounds: list):
+    """Per segment [a, b): poses with the weighted bone centers (rest) as translation origins; and
+    the decoded poses of every frame, as the decoder will have them."""
     Wv = np.asarray(skel.W, dtype=np.float64)
     mass = Wv.sum(axis=0)
     bone_c = (Wv.T @ V) / np.where(mass > 0, mass, 1.0)[:, None]
-    pose_bytes, header = encode_poses(skel.R, skel.T, bits=bits, centers=bone_c)
-    return pose_bytes, header, decode_poses(pose_bytes, header)
+    coded, dec = [], []
+    for a, b in bounds:
+        data, header = encode_poses(skel.R[a:b], skel.T[a:b], bits=bits, centers=bone_c)
+        coded.append((data, header))
+        dec.append(decode_poses(data, header))
+    Rd, Td = np.concatenate([d[0] for d in dec]), np.concatenate([d[1] for d in dec])
+    qd = None if dec[0][2] is None else np.concatenate([d[2] for d in dec])
+    return coded, (Rd, Td, qd)
+
+
+def segment_bounds(k: int, per: int) -> list[tuple[int, int]]:
+    """[(first, stop)] of the segments of `per` frames covering k frames (the last may be shorter)."""
+    return [(a, min(a + per, k)) for a in range(0, k, per)]
 
 
 def _scales(fr: _Frames, s: EncodeSettings, box: Box, k: int, use_dt: bool) -> np.ndarray:
@@ -89,12 +118,12 @@ def _scales(fr: _Frames, s: EncodeSettings, box: Box, k: int, use_dt: bool) -> n
     return out
 
 
-def _dt_images(fr: _Frames, rest: RestStage, scales: np.ndarray, use_dt: bool, report):
-    """The DT video's frames (H,W,3) in [0,1]."""
+def _dt_images(fr: _Frames, rest: RestStage, scales: np.ndarray, use_dt: bool, report, a: int, b: int):
+    """The DT video's frames a..b-1 (H,W,3) in [0,1]."""
     gi, lin = rest.gi, rest.lin
     H, W = gi.height, gi.width
     k = len(scales)
-    for f in range(k):
+    for f in range(a, b):
         if use_dt:
             v = np.clip(0.5 + fr.residual(f) / (2.0 * scales[f].astype(np.float64)), 0.0, 1.0)
         else:
@@ -105,16 +134,18 @@ def _dt_images(fr: _Frames, rest: RestStage, scales: np.ndarray, use_dt: bool, r
         yield fill_invalid(img.reshape(H, W, 3), gi.valid)
 
 
-def _corrections(fr: _Frames, rest: RestStage, s: EncodeSettings, box: Box, scales, video_path) -> bytes:
-    """Closed-loop corrections: decode the video as the decoder will and correct the texels (the
-    output vertices with connectivity "original") whose error exceeds tau."""
-    k = len(scales)
+def _corrections(fr: _Frames, rest: RestStage, s: EncodeSettings, box: Box, scales, video: bytes,
+                 a: int, b: int) -> bytes:
+    """Closed-loop corrections of frames a..b-1: decode the segment's video as the decoder will and
+    correct the texels (the output vertices with connectivity "original") whose error exceeds tau."""
+    k = b - a
     step = box.tau * FIX_STEP
     out = []
-    with open(video_path, "rb") as fh:
-        for f, img in enumerate(decode_video(fh, s.codec, (rest.gi.height, rest.gi.width))):
-            if f >= k:
+    with io.BytesIO(video) as fh:
+        for i, img in enumerate(decode_video(fh, s.codec, (rest.gi.height, rest.gi.width))):
+            if i >= k:
                 break
+            f = a + i
             dec = (img.reshape(-1, 3)[rest.lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
             if rest.Mv is not None:
                 err = fr.P[f].astype(np.float64) - rest.Mv @ (fr.skinned(f) + dec)
@@ -140,37 +171,41 @@ def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
 
 
 def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, rest: RestStage,
-                 video_path, report) -> StreamStage:
-    """Encode the stream; the chosen DT video is left in `video_path`."""
+                 report) -> StreamStage:
+    """Encode the stream, segment by segment."""
     t0 = time.perf_counter()
     k = anim.n_frames
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
-    pose_bytes, header, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64), s.pose_bits)
+    bounds = segment_bounds(k, s.segment_frames(fps, k))
+    coded, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64), s.pose_bits, bounds)
     fr = _Frames(anim, rest, Rd, Td, qd)
 
     def encode(use_dt: bool, q):
         scales = _scales(fr, s, box, k, use_dt)
-        with open(video_path, "w+b") as fh:
-            encode_video(_dt_images(fr, rest, scales, use_dt, report), s.codec, q, fps, out=fh)
-            nbytes = fh.seek(0, 2)
-        fix = _corrections(fr, rest, s, box, scales, video_path) if box.tau is not None else None
-        return nbytes, scales, fix
+        segs, nbytes = [], 0
+        for (a, b), (pose_bytes, header) in zip(bounds, coded, strict=True):
+            with io.BytesIO() as fh:
+                encode_video(_dt_images(fr, rest, scales, use_dt, report, a, b), s.codec, q, fps, out=fh)
+                video = fh.getvalue()
+            fix = _corrections(fr, rest, s, box, scales, video, a, b) if box.tau is not None else None
+            segs.append(StreamSegment(a, b - a, pose_bytes, header, video, scales[a:b], fix))
+            nbytes += len(video) + (len(fix) if fix is not None else 0)
+        return nbytes, segs
 
     cands = _candidates(s, box)
     search = None
     if len(cands) > 1:
         search, best = {}, None
         for d, q in cands:
-            nb, _, fx = encode(d, q)
-            total = nb + (len(fx) if fx is not None else 0)
+            total, _ = encode(d, q)
             search[str(q) if d else "no_dt"] = total
             if best is None or total < best[0]:
                 best = (total, d, q)
         cands = [best[1:]]
     use_dt, quality = cands[0]
-    _, scales, fix = encode(use_dt, quality)
-    fix_info = None if fix is None else {
+    _, segs = encode(use_dt, quality)
+    common = {key: v for key, v in coded[0][1].items() if key in ("mode", "bits", "bones", "centers")}
+    fix_info = None if box.tau is None else {
         "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
         "domain": "vertex" if rest.Mv is not None else "texel", "prediction": "previous-frame"}
-    return StreamStage(pose_bytes, header, scales, fix, fix_info, quality, bool(use_dt), search,
-                       time.perf_counter() - t0)
+    return StreamStage(segs, common, fix_info, quality, bool(use_dt), search, time.perf_counter() - t0)

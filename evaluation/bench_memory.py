@@ -1,13 +1,13 @@
-"""Peak memory of encoding and decoding against the frame count (issue 4: a 2,000-frame animation
-should peak within 1.5x of a 100-frame one).
+"""Peak memory of encoding and decoding against the frame count (issue 12: at 10,000 frames the
+encoder should peak within 1.5x of 100 frames, the decoder within 1.2x).
 
-horse_gallop is looped to 100 and to `--long` frames (2,000 by default) and written as a .npz
-animation; each encode and each decode runs in its own process (the peak resident set size,
-`ru_maxrss`, of a fresh interpreter, imports included) with the codec defaults. The decode pass
-reads every frame through `Decoder.frames` without keeping them, as a player does. Prints one JSON
-line per run and the ratios.
+horse_gallop is looped (forward and back) to each of `--frames` (100, 2,000 and 10,000 by default)
+and written as a .npz animation; each encode and each decode runs in its own process (the peak
+resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with the codec defaults.
+The decode pass reads every frame through `Decoder.frames` without keeping them, as a player does.
+Prints one JSON line per run and the ratios of every count to the first.
 
-Usage: python evaluation/bench_memory.py [--long 2000] [--short 100] [--bones 24]
+Usage: python evaluation/bench_memory.py [--frames 100 2000 10000] [--bones 24]
 """
 
 from __future__ import annotations
@@ -61,8 +61,7 @@ def _child(mode: str, src: Path, out: Path, params: dict) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--short", type=int, default=100)
-    ap.add_argument("--long", type=int, default=2000)
+    ap.add_argument("--frames", type=int, nargs="+", default=[100, 2000, 10000])
     ap.add_argument("--bones", type=int, default=None, help="decomposition bones (default: encoder's)")
     args = ap.parse_args(argv)
     with np.load(DATASETS / "horse_gallop" / "anim.npz") as z:
@@ -70,7 +69,7 @@ def main(argv=None) -> int:
     params = {} if args.bones is None else {"bones": args.bones}
     rows = {}
     with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:
-        for k in (args.short, args.long):
+        for k in args.frames:
             src = Path(tmp) / f"horse_{k}.npz"
             np.savez(src, vertices=_looped(P, k).astype(np.float32), faces=F, fps=np.float64(30.0))
             out = Path(tmp) / f"horse_{k}.sgim"
@@ -78,11 +77,13 @@ def main(argv=None) -> int:
                 row = {"frames": k, "vertices": int(P.shape[1]), **_child(mode, src, out, params)}
                 rows[(k, mode)] = row
                 print(json.dumps(row), flush=True)
-    for mode in ("encode", "decode"):
-        a, b = rows[(args.short, mode)]["peak_rss_mb"], rows[(args.long, mode)]["peak_rss_mb"]
-        ratio = b / a
-        print(json.dumps({"mode": mode, "frames": [args.short, args.long], "peak_rss_mb": [a, b],
-                          "ratio": ratio, "target": 1.5, "met": bool(ratio <= 1.5)}))
+    short = args.frames[0]
+    for mode, target in (("encode", 1.5), ("decode", 1.2)):
+        a = rows[(short, mode)]["peak_rss_mb"]
+        for k in args.frames[1:]:
+            b = rows[(k, mode)]["peak_rss_mb"]
+            print(json.dumps({"mode": mode, "frames": [short, k], "peak_rss_mb": [a, b], "ratio": b / a,
+                              "target": target, "met": bool(b / a <= target)}))
     return 0
 
 

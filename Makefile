@@ -49,6 +49,8 @@ bench:
 	$(VPY) evaluation/bench_video.py
 	$(VPY) evaluation/bench_draco.py
 	$(VPY) evaluation/bench_decompose.py
+	$(VPY) evaluation/bench_segments.py
+	$(VPY) evaluation/bench_memory.py
 
 # the paper's tables and figures plus the baselines, measured on the shared data -> results/
 reproduce:

@@ -7,7 +7,12 @@ resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with t
 The decode pass reads every frame through `Decoder.frames` without keeping them, as a player does.
 Prints one JSON line per run and the ratios of every count to the first.
 
-Usage: python evaluation/bench_memory.py [--frames 100 2000 10000] [--bones 24]
+With ``--tiled`` only the decoder is measured, without encoding the long animations: horse_gallop's
+48 frames are encoded once in segments of 12 frames, and files of each frame count (rounded down to
+whole segments) are written by repeating those segments (each decodes on its own given the rest
+package, so the tiled file is a valid stream of the gallop played in a loop).
+
+Usage: python evaluation/bench_memory.py [--frames 100 2000 10000] [--bones 24] [--tiled]
 """
 
 from __future__ import annotations
@@ -59,13 +64,67 @@ def _child(mode: str, src: Path, out: Path, params: dict) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def tiled(src: Path, out: Path, k: int) -> int:
+    """Write `out`: the rest package of `src` and its segments repeated to about k frames (whole
+    segments); returns the frame count written."""
+    sys.path.insert(0, str(ROOT / "filters"))
+    from skingim.codec.manifest import segment_member
+    from skingim.container import ContainerReader, ContainerWriter
+
+    with ContainerReader(src) as r:
+        m = json.loads(json.dumps(r.manifest))
+        per, n = m["segments"]["frames"], len(r.segments)
+        segs = [{name.split("/", 1)[1]: r.read(name) for name in r.segment(i)} for i in range(n)]
+        rest = {name: r.read(name) for name in r.names("rest")}
+    count = max(1, k // per)
+    m["video"]["frames"] = m["source"]["frames"] = count * per
+    m["segments"]["count"] = count
+    with ContainerWriter(out, m) as w:
+        for name, data in rest.items():
+            w.add(name, data)
+        for i in range(count):
+            w.begin_segment(i * per, per)
+            seg = dict(segs[i % n])
+            head = json.loads(seg["header"])
+            head["first"] = i * per
+            seg["header"] = json.dumps(head, sort_keys=True, separators=(",", ":")).encode()
+            for name in m["segments"]["members"]:
+                w.add(segment_member(i, name), seg[name], section="stream")
+    return count * per
+
+
+def main_tiled(args, P, F) -> int:
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:
+        src = Path(tmp) / "horse_48.npz"
+        np.savez(src, vertices=P.astype(np.float32), faces=F, fps=np.float64(30.0))
+        base = Path(tmp) / "horse_48.sgim"
+        _child("encode", src, base, {"segment_seconds": 0.4})
+        for k in args.frames:
+            out = Path(tmp) / f"horse_{k}.sgim"
+            frames = tiled(base, out, k)
+            row = {"frames": frames, "vertices": int(P.shape[1]), "tiled": True,
+                   "bytes": out.stat().st_size, **_child("decode", src, out, {})}
+            rows[k] = row
+            print(json.dumps(row), flush=True)
+    a = rows[args.frames[0]]["peak_rss_mb"]
+    for k in args.frames[1:]:
+        b = rows[k]["peak_rss_mb"]
+        print(json.dumps({"mode": "decode", "frames": [rows[args.frames[0]]["frames"], rows[k]["frames"]],
+                          "peak_rss_mb": [a, b], "ratio": b / a, "target": 1.2, "met": bool(b / a <= 1.2)}))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, nargs="+", default=[100, 2000, 10000])
     ap.add_argument("--bones", type=int, default=None, help="decomposition bones (default: encoder's)")
+    ap.add_argument("--tiled", action="store_true", help="decoder only, on files of repeated segments")
     args = ap.parse_args(argv)
     with np.load(DATASETS / "horse_gallop" / "anim.npz") as z:
         P, F = z["vertices"], z["faces"]
+    if args.tiled:
+        return main_tiled(args, P, F)
     params = {} if args.bones is None else {"bones": args.bones}
     rows = {}
     with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:

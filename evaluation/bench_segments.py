@@ -7,7 +7,9 @@ included), their sum (what a player needs before it shows the first frame), of t
 the total rate in bits per vertex per frame (bpvf, every byte of the file over the input vertex
 count), and the stream's extra bytes against the one-segment reference ("rate_cost_pct"). Each
 segment starts with a key frame of its DT video and restarts the temporal prediction of its poses
-and corrections; that is the cost measured.
+and corrections; that is the cost measured. The skeleton (SSDR decomposition with the default
+bones) is fitted once per dataset and given to every encode, so the runs differ only in their
+segmentation.
 
 Usage: python evaluation/bench_segments.py [--datasets horse_gallop elastic_cow]
        [--seconds 0.5 1 4]
@@ -30,13 +32,17 @@ DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "dat
 def run(name: str, seconds: list[float], tmp: Path) -> list[dict]:
     from skingim.codec.decoder import Decoder
     from skingim.codec.encoder import encode_animation
+    from skingim.codec.settings import EncodeSettings
+    from skingim.codec.stages.skeleton import skeleton_stage
     from skingim.io import load_animation
+    from skingim.progress import null_progress
 
     anim = load_animation(DATASETS / name / "anim.npz")
+    sk = skeleton_stage(anim, EncodeSettings(), null_progress)
     rows, ref = [], None
     for sec in [0.0] + [s for s in seconds if s]:
         out = tmp / f"{name}_{sec:g}.sgim"
-        summary = encode_animation(anim, out, segment_seconds=sec)
+        summary = encode_animation(anim, out, segment_seconds=sec, skeleton=sk.skel, skinning=sk.skinning)
         with Decoder(out) as d:
             segs = d.reader.segments
             rest = d.reader.section_sizes()["rest"]

@@ -128,11 +128,13 @@ def check_bytes(seed: Path, ops, work: Path) -> None:
     p.write_bytes(bad)
     try:
         with ContainerReader(p) as r:
+            r.verify()  # every segment, and a complete file
             got = {n: r.read(n) for n in r.names()}
     except FormatError:
         got = None
     if got is not None and bad != data:  # accepted: only if the change hit no byte at all
         with ContainerReader(seed) as r:
+            r.verify()
             assert got == {n: r.read(n) for n in r.names()}
     _decode_exit(p, work, "bytes")
 
@@ -174,9 +176,11 @@ def check_hostile(seed: Path, manifest_edits, member_edits, work: Path) -> None:
     from skingim.container import ContainerReader, ContainerWriter
 
     with ContainerReader(seed) as r:
+        r.verify()
         m = json.loads(json.dumps(r.manifest))
         members = {n: (r.read(n), r.section(n)) for n in r.names()}
         names = r.names()  # file order: rest members before stream members
+        segments = [(sg.first, sg.frames, r.segment(sg.index)) for sg in r.segments]
     paths = sorted(_number_paths(m), key=str)
     for idx, value in manifest_edits:
         if paths:
@@ -197,7 +201,12 @@ def check_hostile(seed: Path, manifest_edits, member_edits, work: Path) -> None:
     try:
         with ContainerWriter(p, m) as w:
             for name in names:
-                w.add(name, members[name][0], section=members[name][1])
+                if members[name][1] == "rest":
+                    w.add(name, members[name][0])
+            for first, frames, seg_names in segments:
+                w.begin_segment(first, frames)
+                for name in seg_names:
+                    w.add(name, members[name][0], section="stream")
     except ValueError:  # e.g. a float that JSON cannot hold: the writer refuses, nothing to read
         return
     _decode_exit(p, work, "hostile")

@@ -1,8 +1,11 @@
 """The encoder's output is pinned: re-encoding the golden cases gives the committed bytes.
 
 The files were written by tests/data/golden/make_golden.py before the codec was split into
-`skingim.codec` and rewritten once when the container gained its SHA-256 end record (every
-member and the manifest compared equal across that change); a refactoring that changes any byte of
+`skingim.codec`, rewritten when the container gained its SHA-256 end record (every member and the
+manifest compared equal across that change) and when the stream was cut into segments (format and
+container version 3: each case is one segment; every rest member and the segment's poses, DT
+video, scales and corrections compared equal to the version-2 members, the manifest differs in its
+version, members list, pose header and segments entry); a refactoring that changes any byte of
 any member fails here. The cheapest case
 runs in the default suite, the others with ``-m slow``.
 """

@@ -225,39 +225,47 @@ def test_encode_refuses_its_input_and_existing_outputs(proj, capsys):
 
 
 def _records(data: bytes) -> tuple[bytes, list[tuple[str, bytes]], bytes]:
-    """Split a container into (header, [(name, whole record bytes)], end record)."""
+    """Split a container into (header, [(name, whole record bytes)] of the rest package and
+    segment 0 (its header as "SEGM"), the rest of the file from the next segment on)."""
     import struct
 
     pos, out = 20, []
-    while data[pos:pos + 4] == b"MEMB":
-        nlen, size = struct.unpack_from("<HQ", data, pos + 6)
-        name = data[pos + 16: pos + 16 + nlen].decode()
-        end = pos + 16 + nlen + 4 + size + 4
+    while data[pos:pos + 4] in (b"MEMB", b"REND", b"SEGM"):
+        tag = data[pos:pos + 4]
+        if tag == b"MEMB":
+            nlen, size = struct.unpack_from("<HQ", data, pos + 6)
+            name = data[pos + 16: pos + 16 + nlen].decode()
+            end = pos + 16 + nlen + 4 + size + 4
+        elif tag == b"REND":
+            name, end = "REND", pos + 44
+        else:
+            if any(n == "SEGM" for n, _ in out):
+                break  # only segment 0
+            name, end = "SEGM", pos + 64
         out.append((name, data[pos:end]))
         pos = end
     return data[:20], out, data[pos:]
 
 
 def _splice(header: bytes, records: list[tuple[str, bytes]], end: bytes) -> bytes:
-    """Reassemble records the way a careful splicer would: end record count, size and CRC fixed up,
-    the digest (which the splicer cannot know without rehashing) kept."""
+    """Reassemble records the way a careful splicer would: the segment header's member count, size
+    and CRC and the end record's size and CRC fixed up, the digests (which the splicer cannot know
+    without rehashing) kept."""
     import struct
     import zlib
 
-    body = header + b"".join(r for _, r in records)
-    size = len(body) + len(end)
-    fields = struct.pack("<4sIQ", b"SEND", len(records) - 1, size) + end[16:48]
-    return body + fields + struct.pack("<I", zlib.crc32(fields))
-
-
-def _manifest_record(manifest: dict) -> bytes:
-    import json
-    import struct
-    import zlib
-
-    text = json.dumps(manifest, sort_keys=True, separators=(",", ":")).encode()
-    head = struct.pack("<4sBBHQ", b"MEMB", 0, 0, 8, len(text)) + b"manifest"
-    return head + struct.pack("<I", zlib.crc32(head)) + text + struct.pack("<I", zlib.crc32(text))
+    names = [n for n, _ in records]
+    i = names.index("SEGM")
+    seg = records[i][1]
+    body = b"".join(r for _, r in records[i + 1:])
+    fields = seg[:16] + struct.pack("<IQ", len(records) - i - 1, len(body)) + seg[28:60]
+    segm = fields + struct.pack("<I", zlib.crc32(fields))
+    out = header + b"".join(r for _, r in records[:i]) + segm + body
+    tail = end
+    if end[:4] == b"SEND":
+        f = end[:8] + struct.pack("<Q", len(out) + len(end)) + end[16:48]
+        tail = f + struct.pack("<I", zlib.crc32(f))
+    return out + tail
 
 
 @pytest.fixture(scope="module")
@@ -287,7 +295,9 @@ def test_flips_inside_a_large_dt_video_are_refused(cow_pair, tmp_path, capsys):
     big = cow_pair[2]
     data = big.read_bytes()
     with ContainerReader(big) as r:
-        _, start, size, _ = r._index["dt_video"]
+        assert len(r.segments) == 1
+        r.segment(0)
+        _, start, size, _ = r._index["s0/dt_video"]
     assert size > 1 << 20  # beyond the 1 MiB buffer after which the old reader lost track
     rng = np.random.default_rng(3)
     offsets = np.concatenate([rng.integers(start + (1 << 20), start + size, 40),
@@ -297,17 +307,16 @@ def test_flips_inside_a_large_dt_video_are_refused(cow_pair, tmp_path, capsys):
         bad = bytearray(data)
         bad[int(off)] ^= 1 << int(rng.integers(0, 8))
         p.write_bytes(bytes(bad))
-        with pytest.raises(FormatError, match="member 'dt_video' fails its checksum"):
+        with pytest.raises(FormatError, match=r"segment 0 \(frames 0:16\) fails its digest"):
             with Decoder(p) as dec:
                 for _ in dec.frames():
                     pass
     assert main(["decode", str(p), "-o", str(tmp_path / "o.npz")]) == 2
-    assert "flip.sgim" in _one_error_line(capsys, "dt_video")
+    assert "flip.sgim" in _one_error_line(capsys, "fails its digest")
     assert not (tmp_path / "o.npz").exists()
 
 
 def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
-    import json
 
     from skingim.decoder import Decoder
     from skingim.errors import FormatError
@@ -316,22 +325,27 @@ def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
     ha, ra, ea = a
     rb = dict(b[1])
     names = [n for n, _ in ra]
-    assert {"poses", "dt_scales", "dt_fix"} <= set(names)
+    assert {"s0/poses", "s0/dt_scales", "s0/dt_fix", "s0/dt_video"} <= set(names)
     cases = {}
-    for member in ("poses", "dt_scales", "dt_fix", "dt_video", "mcgim"):
+    for member in ("s0/poses", "s0/dt_scales", "s0/dt_fix", "s0/dt_video", "mcgim", "manifest"):
         assert rb[member] != dict(ra)[member]
-        cases[f"swap_{member}"] = _splice(ha, [(n, rb[n] if n == member else r) for n, r in ra], ea)
-    manifest = json.loads(dict(ra)["manifest"][28:-4])
-    dropped = dict(manifest, members=[n for n in manifest["members"] if n != "dt_fix"],
-                   stream={k: v for k, v in manifest["stream"].items() if k != "dt_fix"})
-    cases["drop_dt_fix"] = _splice(ha, [("manifest", _manifest_record(dropped))]
-                                   + [(n, r) for n, r in ra[1:] if n != "dt_fix"], ea)
-    cases["swap_manifest"] = _splice(ha, [("manifest", rb["manifest"])] + ra[1:], ea)
+        cases[f"swap_{member.replace('/', '_')}"] = _splice(
+            ha, [(n, rb[n] if n == member else r) for n, r in ra], ea)
+    cases["drop_dt_fix"] = _splice(ha, [(n, r) for n, r in ra if n != "s0/dt_fix"], ea)
+    # a whole segment of another file, its own digest right: bound to the other rest package
+    cases["swap_segment"] = _splice(ha, [(n, rb[n] if n == "SEGM" or n.startswith("s0/") else r)
+                                         for n, r in ra], ea)
     for name, blob in cases.items():
         p = tmp_path / f"{name}.sgim"
         p.write_bytes(blob)
-        with pytest.raises(FormatError, match="file digest does not match"):
-            Decoder(p)
+        msg = r"segment 0 \(frames 0:8\) fails its digest"
+        if name in ("swap_mcgim", "swap_manifest"):
+            msg = "rest digest does not match"
+        elif name == "swap_segment":  # its digest is not the one the end record lists
+            msg = "end digest does not match the segment digests"
+        with pytest.raises(FormatError, match=msg):
+            with Decoder(p) as dec:
+                list(dec.frames())
         assert main(["decode", str(p), "-o", str(tmp_path / f"{name}.npz")]) == 2
         _one_error_line(capsys, f"{name}.sgim")
         assert not (tmp_path / f"{name}.npz").exists()
@@ -339,13 +353,10 @@ def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
     assert _splice(ha, ra, ea) == cow_pair[0].read_bytes()
 
 
-# -------------------------------------------------------------------------------------------------
-# Memory bombs: files whose members or manifest claim huge sizes are refused at a small peak memory
-
-
 def rewrite(src: Path, dst: Path, manifest=None, members: dict | None = None) -> Path:
-    """A valid container (digest and CRCs right) with the manifest and some members replaced: what a
-    hostile writer produces."""
+    """A valid container (digests and CRCs right) with the manifest and some members replaced: what a
+    hostile writer produces. A segment member is replaced by its name without the segment prefix
+    ("dt_fix" for "s0/dt_fix")."""
     from skingim.container import ContainerReader, ContainerWriter
 
     members = members or {}
@@ -354,7 +365,16 @@ def rewrite(src: Path, dst: Path, manifest=None, members: dict | None = None) ->
         with ContainerWriter(dst, m) as w:
             for name in r.names():
                 w.add(name, members.get(name, r.read(name)), section=r.section(name))
+            for sg in r.segments:
+                w.begin_segment(sg.first, sg.frames)
+                for name in r.segment(sg.index):
+                    base = name.split("/", 1)[1]
+                    w.add(name, members.get(base, r.read(name)), section="stream")
     return dst
+
+
+# -------------------------------------------------------------------------------------------------
+# Memory bombs: files whose members or manifest claim huge sizes are refused at a small peak memory
 
 
 def _set(m: dict, path: str, value) -> dict:
@@ -403,7 +423,7 @@ def test_memory_bombs_are_refused_with_bounded_memory(small_sgim, tmp_path):
     big_video = encode_video(np.full((2, 1024, 1024, 3), 0.5), "ffv1", 8)  # frames far above the shape
     cases = {
         "lzma_bomb_mcgim": ({}, {"mcgim": bomb}, "member 'mcgim' decompresses to more than"),
-        "lzma_bomb_dt_fix": ({}, {"dt_fix": bomb}, "member 'dt_fix' decompresses to more than"),
+        "lzma_bomb_dt_fix": ({}, {"dt_fix": bomb}, "DT corrections holds more than"),
         "lzma_bomb_vertex_map": ({}, {"vertex_map": bomb}, "member 'vertex_map' decompresses to more than"),
         "gim_height": ({"gim.height": 10**6}, {}, "gim.height = 1000000 is outside"),
         "gim_width": ({"gim.width": 40000, "video.shape": [m["gim"]["height"], 40000]}, {},

@@ -174,7 +174,10 @@ class Decoder:
                 yield self._out(sd.skinned(self.skinner, f - sd.first))
             return
         v = self.header.video
-        stream = self.reader.open_stream(segment_member(i, v.member))
+        name = segment_member(i, v.member)
+        if self.reader.size(name) == 0:  # PyAV would seek before the start of an empty member
+            raise FormatError(f"{self.path}: member {name!r} is empty (no DT video frames)")
+        stream = self.reader.open_stream(name)
         gen = decode_video(stream, v.codec, v.shape)
         fixes = sd.fixes.frames() if sd.fixes is not None else None
         try:

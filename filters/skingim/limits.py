@@ -251,7 +251,8 @@ def _check_segment(r, sg, s: dict, m: dict, valid) -> None:
         raise FormatError(f"segment {sg.index} header is not JSON ({e})") from None
     if not isinstance(head, dict) or not isinstance(head.get("poses"), dict):
         raise FormatError(f"segment {sg.index} header is not an object with poses")
-    ms = dict(m, stream=dict(m.get("stream", {}), poses=head["poses"]))
+    common = m.get("stream", {}).get("poses", {})
+    ms = dict(m, stream=dict(m.get("stream", {}), poses={**head["poses"], **common}))
     for base, (kind, size, exact) in member_bounds(dict(s, frames=sg.frames), ms, valid).items():
         name = segment_member(sg.index, base)
         if name not in names:

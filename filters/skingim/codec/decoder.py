@@ -225,7 +225,8 @@ class _SegmentData:
         if not isinstance(head, dict) or (head.get("first"), head.get("frames")) != (seg.first, seg.frames):
             raise FormatError(f"segment {i} header does not match frames {seg.first}:{seg.stop}")
         self.first, self.frames = seg.first, seg.frames
-        ph = dict(head["poses"])
+        common = {key: v for key, v in m.poses.items() if key != "member"}
+        ph = {**dict(head["poses"]), **common}  # the manifest's common fields win
         if ph.get("frames") != seg.frames or ph.get("bones") != m.skeleton.bones:
             raise FormatError(f"segment {i} poses are {ph.get('frames')} frames of {ph.get('bones')} "
                               f"bones, expected {seg.frames} of {m.skeleton.bones}")

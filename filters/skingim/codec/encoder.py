@@ -28,7 +28,7 @@ from skingim.errors import SkingimError
 from skingim.metrics import bpvf, ply_frame_bytes, stream_kBps
 from skingim.progress import null_progress
 
-__all__ = ["encode_animation", "rate_summary", "segment_header"]
+__all__ = ["COMMON_POSE_KEYS", "encode_animation", "rate_summary", "segment_header"]
 
 
 def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
@@ -89,10 +89,15 @@ def _write(out_path, manifest: Manifest, rest: RestStage, st: StreamStage) -> No
                 cw.add(segment_member(i, name), members[name], section="stream")
 
 
+COMMON_POSE_KEYS = ("mode", "bits", "bones", "centers")  # in the manifest's stream.poses, once
+
+
 def segment_header(seg) -> bytes:
-    """Member ``header`` of a segment: compact sorted JSON of its frames and its pose header (the
-    quantization range and prediction chosen for its own frames)."""
-    return json.dumps({"first": seg.first, "frames": seg.frames, "poses": seg.pose_header},
+    """Member ``header`` of a segment: compact sorted JSON of its frames and the fields of its pose
+    header that are its own (frames, translation range, prediction order, compression); the fields
+    common to every segment (`COMMON_POSE_KEYS`) are in the manifest's ``stream.poses``."""
+    own = {key: v for key, v in seg.pose_header.items() if key not in COMMON_POSE_KEYS}
+    return json.dumps({"first": seg.first, "frames": seg.frames, "poses": own},
                       sort_keys=True, separators=(",", ":")).encode("utf-8")
 
 

@@ -504,7 +504,7 @@ class ContainerReader:
                 break
             if tag != REC_TAG:
                 self._fail(f"bad record tag {tag!r} at byte {pos} (corrupted)")
-            name, section, start, size, raw = self._record(tag, pos, sha)
+            name, section, start, size, _raw = self._record(tag, pos, sha)
             first = not self._order and "manifest" not in self._index
             if first != (section == SECTION_MANIFEST) or (first and name != "manifest"):
                 self._fail("the first member must be the manifest, and only the first")
@@ -641,7 +641,8 @@ class ContainerReader:
             pos = seg.start + SEGM_SIZE + off
             if body[off:off + 4] != REC_TAG:
                 self._fail(f"bad record tag in segment {i} at byte {pos} (corrupted)")
-            name, section, start, size, raw = self._record(REC_TAG, pos, None, body[off:off + _REC.size + 260])
+            rec = body[off:off + _REC.size + MAX_NAME + 4]
+            name, section, start, size, _raw = self._record(REC_TAG, pos, None, rec)
             if section != SECTION_STREAM or name in self._index or name == "manifest":
                 self._fail(f"segment {i}: member {name!r} is not a new stream member")
             d0 = start - seg.start - SEGM_SIZE

@@ -1,13 +1,18 @@
-"""Peak memory of encoding and decoding against the frame count (issue 4: a 2,000-frame animation
-should peak within 1.5x of a 100-frame one).
+"""Peak memory of encoding and decoding against the frame count (issue 12: at 10,000 frames the
+encoder should peak within 1.5x of 100 frames, the decoder within 1.2x).
 
-horse_gallop is looped to 100 and to `--long` frames (2,000 by default) and written as a .npz
-animation; each encode and each decode runs in its own process (the peak resident set size,
-`ru_maxrss`, of a fresh interpreter, imports included) with the codec defaults. The decode pass
-reads every frame through `Decoder.frames` without keeping them, as a player does. Prints one JSON
-line per run and the ratios.
+horse_gallop is looped (forward and back) to each of `--frames` (100, 2,000 and 10,000 by default)
+and written as a .npz animation; each encode and each decode runs in its own process (the peak
+resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with the codec defaults.
+The decode pass reads every frame through `Decoder.frames` without keeping them, as a player does.
+Prints one JSON line per run and the ratios of every count to the first.
 
-Usage: python evaluation/bench_memory.py [--long 2000] [--short 100] [--bones 24]
+With ``--tiled`` only the decoder is measured, without encoding the long animations: horse_gallop's
+48 frames are encoded once in segments of 12 frames, and files of each frame count (rounded down to
+whole segments) are written by repeating those segments (each decodes on its own given the rest
+package, so the tiled file is a valid stream of the gallop played in a loop).
+
+Usage: python evaluation/bench_memory.py [--frames 100 2000 10000] [--bones 24] [--tiled]
 """
 
 from __future__ import annotations
@@ -59,18 +64,71 @@ def _child(mode: str, src: Path, out: Path, params: dict) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def tiled(src: Path, out: Path, k: int) -> int:
+    """Write `out`: the rest package of `src` and its segments repeated to about k frames (whole
+    segments); returns the frame count written."""
+    sys.path.insert(0, str(ROOT / "filters"))
+    from skingim.codec.manifest import segment_member
+    from skingim.container import ContainerReader, ContainerWriter
+
+    with ContainerReader(src) as r:
+        m = json.loads(json.dumps(r.manifest))
+        per, n = m["segments"]["frames"], len(r.segments)
+        segs = [{name.split("/", 1)[1]: r.read(name) for name in r.segment(i)} for i in range(n)]
+        rest = {name: r.read(name) for name in r.names("rest")}
+    count = max(1, k // per)
+    m["video"]["frames"] = m["source"]["frames"] = count * per
+    m["segments"]["count"] = count
+    with ContainerWriter(out, m) as w:
+        for name, data in rest.items():
+            w.add(name, data)
+        for i in range(count):
+            w.begin_segment(i * per, per)
+            seg = dict(segs[i % n])
+            head = json.loads(seg["header"])
+            head["first"] = i * per
+            seg["header"] = json.dumps(head, sort_keys=True, separators=(",", ":")).encode()
+            for name in m["segments"]["members"]:
+                w.add(segment_member(i, name), seg[name], section="stream")
+    return count * per
+
+
+def main_tiled(args, P, F) -> int:
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:
+        src = Path(tmp) / "horse_48.npz"
+        np.savez(src, vertices=P.astype(np.float32), faces=F, fps=np.float64(30.0))
+        base = Path(tmp) / "horse_48.sgim"
+        _child("encode", src, base, {"segment_seconds": 0.4})
+        for k in args.frames:
+            out = Path(tmp) / f"horse_{k}.sgim"
+            frames = tiled(base, out, k)
+            row = {"frames": frames, "vertices": int(P.shape[1]), "tiled": True,
+                   "bytes": out.stat().st_size, **_child("decode", src, out, {})}
+            rows[k] = row
+            print(json.dumps(row), flush=True)
+    a = rows[args.frames[0]]["peak_rss_mb"]
+    for k in args.frames[1:]:
+        b = rows[k]["peak_rss_mb"]
+        print(json.dumps({"mode": "decode", "frames": [rows[args.frames[0]]["frames"], rows[k]["frames"]],
+                          "peak_rss_mb": [a, b], "ratio": b / a, "target": 1.2, "met": bool(b / a <= 1.2)}))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--short", type=int, default=100)
-    ap.add_argument("--long", type=int, default=2000)
+    ap.add_argument("--frames", type=int, nargs="+", default=[100, 2000, 10000])
     ap.add_argument("--bones", type=int, default=None, help="decomposition bones (default: encoder's)")
+    ap.add_argument("--tiled", action="store_true", help="decoder only, on files of repeated segments")
     args = ap.parse_args(argv)
     with np.load(DATASETS / "horse_gallop" / "anim.npz") as z:
         P, F = z["vertices"], z["faces"]
+    if args.tiled:
+        return main_tiled(args, P, F)
     params = {} if args.bones is None else {"bones": args.bones}
     rows = {}
     with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:
-        for k in (args.short, args.long):
+        for k in args.frames:
             src = Path(tmp) / f"horse_{k}.npz"
             np.savez(src, vertices=_looped(P, k).astype(np.float32), faces=F, fps=np.float64(30.0))
             out = Path(tmp) / f"horse_{k}.sgim"
@@ -78,11 +136,13 @@ def main(argv=None) -> int:
                 row = {"frames": k, "vertices": int(P.shape[1]), **_child(mode, src, out, params)}
                 rows[(k, mode)] = row
                 print(json.dumps(row), flush=True)
-    for mode in ("encode", "decode"):
-        a, b = rows[(args.short, mode)]["peak_rss_mb"], rows[(args.long, mode)]["peak_rss_mb"]
-        ratio = b / a
-        print(json.dumps({"mode": mode, "frames": [args.short, args.long], "peak_rss_mb": [a, b],
-                          "ratio": ratio, "target": 1.5, "met": bool(ratio <= 1.5)}))
+    short = args.frames[0]
+    for mode, target in (("encode", 1.5), ("decode", 1.2)):
+        a = rows[(short, mode)]["peak_rss_mb"]
+        for k in args.frames[1:]:
+            b = rows[(k, mode)]["peak_rss_mb"]
+            print(json.dumps({"mode": mode, "frames": [short, k], "peak_rss_mb": [a, b], "ratio": b / a,
+                              "target": target, "met": bool(b / a <= target)}))
     return 0
 
 

@@ -51,23 +51,31 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 CACHE = RESULTS / "cache"
-EVAL_VERSION = {"decomp": 1, "ours": 2, "draco": 1, "sma": 1, "skinres": 1}  # bump on a change here
+EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 1}  # bump on a change here
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
 
-WIDTHS = (32, 64, 128, 256, 512)
-WIDTHS_ORIGINAL = (64, 96, 128, 192)  # connectivity "original" (the encoder's default output mesh)
+WIDTHS = (32, 64, 128, 256, 512)  # the paper's level-of-detail sweep (connectivity gim, Table 1, Figure 3)
+WIDTHS_WIDE_ONLY_FULL = 512  # W = 512 costs minutes per job: measured on FULL only
+# our rate-distortion curves: the encoder's --target-error (largest error of any output vertex, % of
+# each frame's diagonal) at its default width, one curve per output mesh
+TARGETS = (0.5, 0.3, 0.1, 0.05, 0.03, 0.01)
+CONNECTIVITIES = ("original", "gim")
 FULL = ("horse_gallop", "chicken_crossing")  # Table 1, Table 2, all baselines
 LIGHT = ("elastic_cow", "horse_collapse")  # Figure 3, Draco and the decomposition baselines
 FIG3_ONLY = ("dembones_bone", "cesiumman", "riggedfigure", "sydney_md2")  # Figure 3 only (widths)
 # file read per dataset (default anim.npz); the glTF ones bring their own skeleton (the encoder then
 # skins with ORCS, its choice for authored rigs)
 SOURCES = {"cesiumman": "CesiumMan.glb", "riggedfigure": "RiggedFigure.glb", "sydney_md2": "sydney.md2"}
-DRACO_BITS = tuple(range(7, 15))
+DRACO_BITS = tuple(range(7, 13))  # q12 is below 0.03 % already
 SMA_BONES = (16, 32, 48)
 RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
-QUALITIES = (35, 45, 63)  # svtav1 crf besides the default, at W=128
+# PCA baseline grid (evaluation/baselines/pca.py): both layouts, rigid alignment; the points of the
+# grid on its lower (rate, max vertex error) envelope get the Hausdorff measurement, at most PCA_POINTS
+PCA_COMPONENTS = (4, 8, 12, 16, 24, 32, 48, 64, 96)
+PCA_BITS = (8, 10, 12, 14)
+PCA_POINTS = 10
 FIG5 = {"dataset": "horse_gallop", "width": 128}
 FIG4 = {"dataset": "horse_gallop", "frame": 10, "widths": (64, 128, 256)}
 
@@ -79,6 +87,7 @@ CODE = {
     "draco": ["evaluation/baselines/draco.py"],
     "sma": ["evaluation/baselines/sma.py", "filters/skingim/decompose.py"],
     "residual": ["evaluation/baselines/skin_residual.py", "evaluation/baselines/sma.py"],
+    "pca": ["evaluation/baselines/pca.py", "evaluation/baselines/draco.py"],
 }
 DEPS = {
     "decomp": ("decompose",),
@@ -86,6 +95,7 @@ DEPS = {
     "draco": ("draco", "metrics"),
     "sma": ("sma", "metrics"),
     "skinres": ("residual", "decompose", "metrics"),
+    "pca": ("pca", "metrics"),
 }
 
 
@@ -256,10 +266,12 @@ def job_decomp(dataset: str, frames: int | None = None, bones: int | None = None
 
 def job_ours(dataset: str, frames: int | None = None, width: int | None = None, codec: str | None = None,
              quality: int | None = None, connectivity: str = "gim", corrections: bool = True,
-             all_frames: bool = False, skinning_only: bool = False, keep_frame: int | None = None) -> dict:
+             all_frames: bool = False, skinning_only: bool = False, keep_frame: int | None = None,
+             target_error: float | None = None) -> dict:
     from skingim.container import ContainerReader
     from skingim.decoder import Decoder
     from skingim.encoder import encode_animation
+    from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     a = load(dataset, frames)
     kw = {"width": width, "connectivity": connectivity}
@@ -273,6 +285,8 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         kw["codec"] = codec
     if quality is not None:
         kw["quality"] = quality
+    if target_error is not None:
+        kw["target_error"] = float(target_error)
     if not corrections:
         kw["max_texel_error"] = None
     out: dict = {}
@@ -292,16 +306,26 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
             if m["stream"].get("dt_fix"):
                 dt_members.append(m["stream"]["dt_fix"]["member"])
             out["bytes_dt"] = int(sum(sizes.get(x, 0) for x in dt_members))
+            same = len(d.faces) == a.n_faces and connectivity == "original"
+            kept = []
             t0 = time.perf_counter()
 
             def frames_iter(dt=True):
                 for f, Y in enumerate(d.frames(dt=dt)):
                     if keep_frame is not None and f == keep_frame:
                         out["frame_dt" if dt else "frame_skin"] = Y
+                    if dt and same:
+                        kept.append(np.asarray(Y, dtype=np.float64))
                     yield Y
 
             out["hd"] = hd_rows(a, frames_iter(True), d.faces, ids)
             out["seconds_decode_eval"] = time.perf_counter() - t0
+            if same and len(kept) == a.n_frames and kept[0].shape == a.P[0].shape:
+                # the input's own vertices: corresponding-vertex errors and KG over every frame
+                D = np.stack(kept)
+                out["vertex_max_pct"] = max_vertex_error_pct(a.P, D, per_frame=True)
+                out["vertex_mean_pct"] = mean_vertex_error_pct(a.P, D, per_frame=True)
+                out["kg"] = kg_error(a.P, D)
             if skinning_only:
                 out["hd_skin"] = hd_rows(a, frames_iter(False), d.faces, ids)
             if keep_frame is not None:
@@ -347,7 +371,48 @@ def job_skinres(dataset: str, frames: int | None = None, bits=RESIDUAL_BITS) -> 
     return out
 
 
-JOBS = {"decomp": job_decomp, "ours": job_ours, "draco": job_draco, "sma": job_sma, "skinres": job_skinres}
+def _pareto(points: list, rate: str, err: str) -> list:
+    """The points no other point beats in both rate and error, by increasing rate."""
+    out = []
+    for p in sorted(points, key=lambda p: (p[rate], p[err])):
+        if not out or p[err] < out[-1][err]:
+            out.append(p)
+    return out
+
+
+def job_pca(dataset: str, frames: int | None = None, components=PCA_COMPONENTS, bits=PCA_BITS,
+            points: int = PCA_POINTS) -> dict:
+    """The PCA grid; its lower envelope in (bpvf, max vertex error), thinned to `points` evenly
+    spaced in log error, gets the full measurement (Hausdorff included)."""
+    from skingim.metrics import bpvf, max_vertex_error_pct
+
+    from evaluation.baselines.pca import encode, pca_sweep
+
+    a = load(dataset, frames)
+    k, n = a.P.shape[:2]
+    P = a.P.astype(np.float64)
+    grid = []
+    for r in pca_sweep(P, a.F, components, bits):
+        grid.append({"layout": r["layout"], "components": r["components"], "bits": r["bits"],
+                     "bpvf": bpvf(r["total_bytes"], n, k), "parts": r["parts"],
+                     "vertex_max_pct": max_vertex_error_pct(P, r["decoded"], per_frame=True)})
+        del r
+    front = _pareto(grid, "bpvf", "vertex_max_pct")
+    if len(front) > points:
+        e = np.log([p["vertex_max_pct"] for p in front])
+        want = np.linspace(e[0], e[-1], points)
+        front = [front[i] for i in sorted({int(np.argmin(np.abs(e - w))) for w in want})]
+    rows = []
+    for p in front:
+        r = encode(P, a.F, p["components"], p["bits"], p["layout"], "rigid")
+        row = same_connectivity_row(a, r["decoded"], r["total_bytes"], hd_frame_ids(k))
+        row.update({key: p[key] for key in ("layout", "components", "bits", "parts")})
+        rows.append(row)
+    return {"grid": grid, "rows": rows}
+
+
+JOBS = {"decomp": job_decomp, "ours": job_ours, "draco": job_draco, "sma": job_sma, "skinres": job_skinres,
+        "pca": job_pca}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -361,10 +426,11 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
         if load(ds).skeleton is None:
             p1.append(("decomp", dict(base)))
         full = ds in FULL
+        widths = [w for w in WIDTHS if full or w < WIDTHS_WIDE_ONLY_FULL]
         if ds in FIG3_ONLY:
-            p2.extend(("ours", {**base, "width": w}) for w in WIDTHS)
+            p2.extend(("ours", {**base, "width": w}) for w in widths)
             continue
-        for w in WIDTHS:
+        for w in widths:
             extra = {}
             if ds == FIG5["dataset"] and w == FIG5["width"]:
                 extra = {"all_frames": True, "skinning_only": True}
@@ -372,18 +438,23 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
                 extra["keep_frame"] = FIG4["frame"]
             p2.append(("ours", {**base, "width": w, **extra}))
         if full:
-            for q in QUALITIES:
-                p2.append(("ours", {**base, "width": 128, "quality": q}))
             p2.append(("ours", {**base, "width": 128, "codec": "mpeg4", "corrections": False}))
             p2.append(("ours", {**base, "width": 256, "codec": "mpeg4", "corrections": False}))
+        if full:
             for b in SMA_BONES:
                 p1.append(("sma", {**base, "bones": b}))
-        for w in WIDTHS_ORIGINAL:
-            p2.append(("ours", {**base, "width": w, "connectivity": "original"}))
+        for c in CONNECTIVITIES:
+            for t in TARGETS:
+                p2.append(("ours", {**base, "connectivity": c, "target_error": t}))
         for b in DRACO_BITS:
             p1.append(("draco", {**base, "bits": b}))
+        p1.append(("pca", dict(base)))
         p2.append(("skinres", {**base, "bits": list(RESIDUAL_BITS)}))
-    return p1, p2
+    # the costly low targets after everything else (a run cut short then has whole curves down to
+    # 0.03 %), the Figure-3-only animations before them
+    late = [j for j in p2 if (j[1].get("target_error") or 1.0) < 0.03]
+    fig3 = [j for j in p2 if j not in late and j[1]["dataset"] in FIG3_ONLY]
+    return p1, [j for j in p2 if j not in late and j not in fig3] + fig3 + late
 
 
 def _run_one(kind: str, params: dict):
@@ -440,7 +511,7 @@ def main(argv=None) -> int:
 
     for mod in ("skingim.encoder", "skingim.decoder", "skingim.decompose", "skingim.metrics",
                 "skingim.video", "skingim.gim", "evaluation.baselines.draco", "evaluation.baselines.sma",
-                "evaluation.baselines.skin_residual"):
+                "evaluation.baselines.skin_residual", "evaluation.baselines.pca"):
         importlib.import_module(mod)
     p1, p2 = plan(datasets, frames)
     failures: list = []

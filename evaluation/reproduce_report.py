@@ -28,7 +28,13 @@ QUOTED = {
     "table2": [("snake", 9179, 0.06, 32.2, 50.3), ("horse", 8431, 0.53, 15.9, 24.2)],
     "fig5_ratios": (405, 62),
 }
-THRESHOLDS = {"hd_max_pct": 0.3, "hd_mean_pct": 0.05}
+# the error bounds of the summary: largest HD of any measured frame (% of that frame's diagonal)
+BOUND_KEY = "hd_max_max_pct"
+BOUNDS = (0.3, 0.1, 0.03)
+OURS_CURVES = {"original": "ours: original mesh (--target-error)", "gim": "ours: gim mesh (--target-error)"}
+# the baseline families of the summary (groups of `collect`)
+OTHERS = ("Draco per frame (q7-q14)", "decomposition + residual (6-12 bit)", "PCA (Alexa & Mueller, CoDDyaC)",
+          "SMA (James & Twigg 2005)")
 
 
 def load_result(kind: str, params: dict):
@@ -48,7 +54,9 @@ def _ours_row(ds, params, res, anim) -> dict:
     hd = R.summarize_hd(anim, res["hd"])
     default = (params.get("codec") is None and params.get("quality") is None
                and params.get("connectivity", "gim") == "gim" and params.get("corrections", True))
-    if default:
+    if params.get("target_error") is not None:
+        group = OURS_CURVES[params.get("connectivity", "gim")]
+    elif default:
         group = "ours: gim mesh (width)"
     elif params.get("quality") is not None:
         group = "ours: svtav1 crf (W=128)"
@@ -57,13 +65,17 @@ def _ours_row(ds, params, res, anim) -> dict:
     else:
         group = "ours: original connectivity (width)"
     label = f"W={s['width']}" + (f" crf {s['quality']}" if params.get("quality") else "")
+    if params.get("target_error") is not None:
+        label = f"target {params['target_error']} (W={s['width']})"
     return {"dataset": ds, "method": "ours", "group": group, "label": label, "width": s["width"],
             "height": s["height"], "codec": s["codec"], "quality": s.get("quality"),
             "bpvf": s["bpvf_total"], "bpvf_stream": s["bpvf_stream"], "total_bytes": s["bytes_total"],
             "ratio_vs_ply": compression_ratio(ply * k, s["bytes_total"]),
             "ratio_rest_vs_ply": s["ratio_rest_vs_ply"], "ratio_stream_vs_ply": s["ratio_stream_vs_ply"],
             "stream_kBps": s["stream_kBps"], "bytes_dt": res["bytes_dt"],
-            "seconds": res.get("seconds"), **hd}
+            "seconds": res.get("seconds"), "target_error": params.get("target_error"),
+            "vertex_max_pct": res.get("vertex_max_pct"), "vertex_mean_pct": res.get("vertex_mean_pct"),
+            "kg": res.get("kg"), **hd}
 
 
 def _same_row(ds, method, group, label, r) -> dict:
@@ -85,9 +97,6 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
         raw[(kind, json.dumps(p, sort_keys=True))] = res
         if kind == "ours":
             rows.append(_ours_row(ds, p, res, anim))
-            if rows[-1]["group"] == "ours: gim mesh (width)" and p.get("width") == 128 and ds in R.FULL:
-                rows.append(dict(rows[-1], group="ours: svtav1 crf (W=128)",
-                                 label=f"W=128 crf {rows[-1]['quality']}"))
             if "hd_skin" in res:
                 from skingim.metrics import compression_ratio, ply_frame_bytes
 
@@ -105,6 +114,11 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
             r = _same_row(ds, "sma", "SMA (James & Twigg 2005)", f"{res['bones']} bones", res)
             r["bones"] = res["bones"]
             rows.append(r)
+        elif kind == "pca":
+            for x in res["rows"]:
+                r = _same_row(ds, "pca", "PCA (Alexa & Mueller, CoDDyaC)",
+                              f"{x['layout']} c={x['components']} {x['bits']}-bit", x)
+                rows.append(r)
         elif kind == "skinres":
             rows.append(_same_row(ds, "skinning", "decomposition, skinning only",
                                   f"{res['bones']} bones", res["skinning"]))
@@ -145,11 +159,22 @@ def write_csv(path: Path, rows: list) -> None:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
+def envelope(points, key: str) -> list:
+    """(bpvf, error) of the points no other point of the curve beats in both, by increasing rate."""
+    out = []
+    for b, e in sorted((p["bpvf"], p[key]) for p in points if p.get(key) is not None):
+        if not out or e < out[-1][1]:
+            out.append((b, e))
+    return out
+
+
 def rate_at(points, key: str, thr: float):
-    """Smallest bpvf at which the curve (points sorted by bpvf, linear in bpvf, log in the error)
-    reaches error <= thr; None when it does not. Returns (bpvf, exact) - exact False when the
-    first point is already below the threshold (then the rate is at most that)."""
-    pts = sorted((p["bpvf"], p[key]) for p in points if p.get(key) is not None)
+    """Smallest bpvf at which the curve reaches error <= thr, or None when no point does.
+
+    Along the curve's lower envelope (`envelope`), log rate interpolated linearly in log error.
+    Returns (bpvf, exact): exact is False when the cheapest point already meets the bound (the rate
+    needed is then at most that)."""
+    pts = envelope(points, key)
     if not pts:
         return None
     if pts[0][1] <= thr:
@@ -157,7 +182,7 @@ def rate_at(points, key: str, thr: float):
     for (b0, e0), (b1, e1) in zip(pts, pts[1:], strict=False):
         if e0 > thr >= e1:
             t = (np.log(e0) - np.log(thr)) / (np.log(e0) - np.log(e1))
-            return b0 + t * (b1 - b0), True
+            return float(np.exp(np.log(b0) + t * (np.log(b1) - np.log(b0)))), True
     return None
 
 
@@ -286,13 +311,17 @@ def rd_figure(out: Path, rows, ds) -> str | None:
         return None
     groups = list(dict.fromkeys(r["group"] for r in mine))
     fig, axs = plt.subplots(1, 2, figsize=(11, 5.0), dpi=90)
-    for ax, key, thr, name in ((axs[0], "hd_mean_pct", 0.05, "average mean HD"),
-                               (axs[1], "hd_max_pct", 0.3, "average max HD")):
+    for ax, key, thrs, name in ((axs[0], "hd_mean_pct", (), "average mean HD"),
+                                (axs[1], BOUND_KEY, BOUNDS, "max HD over the measured frames")):
         for g in groups:
-            pts = sorted((r["bpvf"], r[key]) for r in mine if r["group"] == g)
+            pts = sorted((r["bpvf"], r[key]) for r in mine if r["group"] == g and r.get(key) is not None)
+            if not pts:
+                continue
             style = "o-" if g.startswith("ours") else "s--"
-            ax.plot(*zip(*pts, strict=True), style, label=g, markersize=4)
-        ax.axhline(thr, color="grey", lw=0.8, ls=":")
+            lw = 2.0 if g in OURS_CURVES.values() else 1.0
+            ax.plot(*zip(*pts, strict=True), style, label=g, markersize=4, lw=lw)
+        for thr in thrs:
+            ax.axhline(thr, color="grey", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("bpvf (everything included)")
@@ -300,7 +329,7 @@ def rd_figure(out: Path, rows, ds) -> str | None:
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = axs[0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=3, frameon=False)
-    fig.suptitle(f"{ds}: rate-distortion (dotted: the thresholds of the summary table)", fontsize=10)
+    fig.suptitle(f"{ds}: rate-distortion (dotted: the bounds of the summary table)", fontsize=10)
     fig.tight_layout(rect=(0, 0.14, 1, 1))
     name = f"rd_{ds}.png"
     fig.savefig(out / name)
@@ -308,58 +337,59 @@ def rd_figure(out: Path, rows, ds) -> str | None:
     return name
 
 
-def reading(rows, datasets) -> str:
-    """The comparison in words, generated from the summary (so it cannot drift from the numbers)."""
-    names = {"hd_max_pct": "average max HD <= 0.3 %", "hd_mean_pct": "average mean HD <= 0.05 %"}
-    out = ["## Reading (generated from the summary above)\n"]
-    verdict = {key: {True: [], False: []} for key in THRESHOLDS}
+def headline(rows, datasets) -> list:
+    """Per dataset and bound: the rate of every summary method, the best other and our ratios."""
+    out = []
     for ds in datasets:
-        groups = list(dict.fromkeys(r["group"] for r in rows if r["dataset"] == ds))
-        if not any(not g.startswith("ours") for g in groups):
+        mine = [r for r in rows if r["dataset"] == ds]
+        if not any(r["group"] in OTHERS for r in mine):
             continue  # no baseline measured on it (Figure 3 only)
-        for key, thr in THRESHOLDS.items():
-            got = []
-            for g in groups:
-                v = rate_at([r for r in rows if r["dataset"] == ds and r["group"] == g], key, thr)
-                if v is not None:
-                    got.append((v[0], g, v[1]))
-            got.sort()
-            missing = [g for g in groups if g not in {x[1] for x in got}]
-            ours = [x for x in got if x[1].startswith("ours")]
-            base = [x for x in got if not x[1].startswith("ours")]
-            line = f"- **{ds}, {names[key]}**: "
-            if not got:
-                line += "no method reaches it."
-            else:
-                line += "cheapest " + ", ".join(f"{g} {'' if ex else '<= '}{b:.2f}" for b, g, ex in got[:4])
-                line += " bpvf. "
-                if ours and base:
-                    o, b = ours[0], base[0]
-                    if o[0] < b[0]:
-                        line += (f"Ours beats the best baseline ({b[1]}) by {b[0] / o[0]:.2f}x in rate. ")
-                    else:
-                        line += (f"The best baseline ({b[1]}) needs {o[0] / b[0]:.2f}x less rate than our "
-                                 f"best ({o[1]}). ")
-                elif base:
-                    line += "Our codec does not reach it at any measured setting. "
-            if missing:
-                line += " Not reached: " + "; ".join(missing) + "."
-            out.append(line.replace(".  ", ". ").rstrip())
-            if ours and base:
-                verdict[key][ours[0][0] < base[0][0]].append(ds)
-            elif base:
-                verdict[key][False].append(ds)
-    for key in THRESHOLDS:
-        won, lost = verdict[key][True], verdict[key][False]
-        out.insert(1 + list(THRESHOLDS).index(key),
-                   f"**{names[key]}**: our codec needs the least rate on "
-                   f"{', '.join(won) if won else 'none of the datasets'}; a baseline needs less (or ours "
-                   f"does not reach it) on {', '.join(lost) if lost else 'none'}.\n")
+        for thr in BOUNDS:
+            rate = {}
+            for g in (*OURS_CURVES.values(), *OTHERS):
+                pts = [r for r in mine if r["group"] == g]
+                if pts:
+                    rate[g] = rate_at(pts, BOUND_KEY, thr)
+            others = [(v[0], g) for g, v in rate.items() if g in OTHERS and v is not None]
+            best = min(others) if others else None
+            row = {"dataset": ds, "bound": thr, "rates": rate, "best_other": best}
+            for c, g in OURS_CURVES.items():
+                v = rate.get(g)
+                row[f"ratio_{c}"] = (v[0] / best[0]) if (v is not None and best is not None) else None
+            out.append(row)
+    return out
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "not reached"
+    return f"{v[0]:.2f}" if v[1] else f"<= {v[0]:.2f}"
+
+
+def _short(g: str) -> str:
+    return {"Draco per frame (q7-q14)": "Draco", "decomposition + residual (6-12 bit)": "skin+residual",
+            "PCA (Alexa & Mueller, CoDDyaC)": "PCA", "SMA (James & Twigg 2005)": "SMA"}.get(g, g)
+
+
+def reading(head) -> str:
+    """The comparison in words, generated from the headline table (so it cannot drift from it)."""
+    out = ["## Reading (generated from the table above)\n"]
+    for c in OURS_CURVES:
+        met = [f"{h['dataset']} {h['bound']}" for h in head
+               if h[f"ratio_{c}"] is not None and h[f"ratio_{c}"] <= 0.5]
+        miss = [f"{h['dataset']} {h['bound']} ({h[f'ratio_{c}']:.2f}x)" for h in head
+                if h[f"ratio_{c}"] is not None and h[f"ratio_{c}"] > 0.5]
+        nr = [f"{h['dataset']} {h['bound']}" for h in head
+              if h["rates"].get(OURS_CURVES[c]) is None and OURS_CURVES[c] in h["rates"]]
+        out.append(f"- **{OURS_CURVES[c]}**: at most half the best other's rate at "
+                   f"{', '.join(met) if met else 'no bound'}; more than half at "
+                   f"{', '.join(miss) if miss else 'no bound'}"
+                   + (f"; bound not reached at {', '.join(nr)}" if nr else "") + ".")
     out.append("\nCaveats: horse_gallop frames 24-47 repeat 0-23 almost exactly, which favours the temporal "
-               "coders; the Hausdorff distances of long animations are measured on evenly spaced frames "
-               "(see the top of this page); our widths and qualities share one decomposition per dataset "
-               "(its computing time, not its bytes); SMA is our reimplementation "
-               "(evaluation/baselines/sma.py), not the authors' code; the paper's rows are on its own "
+               "coders (PCA, our pose stream); the Hausdorff distances of long animations are measured on "
+               "evenly spaced frames (see the top of this page); our points share one decomposition per "
+               "dataset (its computing time, not its bytes); SMA and PCA are our reimplementations "
+               "(evaluation/baselines/), not the authors' code; the paper's rows are on its own "
                "non-public data.\n")
     return "\n".join(out) + "\n"
 
@@ -446,6 +476,10 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
               "ratios count everything (rest package included) against k binary PLY frames.\n\n" + t2)
     # ---- RD curves and summary
     md.append("## Rate-distortion\n")
+    md.append("Our curves: `--target-error` from 0.5 down to 0.01 % at the encoder's default width, one "
+              "curve per output mesh (`original`: the input's vertices and faces; `gim`: the geometry "
+              "image's own mesh). Every point of every method in [runs.csv](runs.csv), with its HD (mean, "
+              "max), corresponding-vertex errors and KG where the output keeps the input's vertices.\n")
     s_body, s_csv = [], []
     for ds in datasets:
         name = rd_figure(out, rows, ds)
@@ -453,22 +487,38 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
             md.append(f"### {ds}\n\n![rd {ds}]({name})\n")
         for g in dict.fromkeys(r["group"] for r in rows if r["dataset"] == ds):
             pts = [r for r in rows if r["dataset"] == ds and r["group"] == g]
-            cells = []
-            for key, thr in THRESHOLDS.items():
-                v = rate_at(pts, key, thr)
-                cells.append("not reached" if v is None else (f"{v[0]:.2f}" if v[1] else f"<= {v[0]:.2f}"))
+            cells = [_cell(rate_at(pts, BOUND_KEY, thr)) for thr in BOUNDS]
             s_body.append([ds, g, len(pts), *cells])
-            s_csv.append({"dataset": ds, "method": g, "points": len(pts), "bpvf_at_max_0.3": cells[0],
-                          "bpvf_at_mean_0.05": cells[1]})
-    summ = md_table(["data", "method", "points", "bpvf at avg max HD 0.3 %", "bpvf at avg mean HD 0.05 %"],
-                    s_body)
-    (out / "summary.md").write_text(summ)
-    write_csv(out / "summary.csv", s_csv)
-    md.append("## Summary: rate needed at HD max 0.3 % and at mean 0.05 %\n")
-    md.append("Interpolated along each curve (sorted by rate, linear in bpvf, log in the error); "
-              "`<= x` means the curve's cheapest point already meets the threshold; 'not reached' means "
-              "no point of the curve does.\n\n" + summ)
-    md.append(reading(rows, datasets))
+            s_csv.append({"dataset": ds, "method": g, "points": len(pts),
+                          **{f"bpvf_at_max_{thr}": c for thr, c in zip(BOUNDS, cells, strict=True)}})
+    head = headline(rows, datasets)
+    h_body, h_csv = [], []
+    for h in head:
+        best = h["best_other"]
+        cells = [_cell(h["rates"].get(g)) if g in h["rates"] else "-"
+                 for g in (*OURS_CURVES.values(), *OTHERS)]
+        rat = [_fmt(h[f"ratio_{c}"]) if h[f"ratio_{c}"] is not None else "-" for c in OURS_CURVES]
+        h_body.append([h["dataset"], f"{h['bound']} %", *cells,
+                       f"{_short(best[1])} {best[0]:.2f}" if best else "none", *rat])
+        keys = ["dataset", "bound_pct", "ours_original", "ours_gim", *[_short(g) for g in OTHERS],
+                "best_other", "ratio_original", "ratio_gim"]
+        h_csv.append(dict(zip(keys, h_body[-1], strict=True)))
+    hdr = ["data", "max HD bound", "ours original", "ours gim", *[_short(g) for g in OTHERS], "best other",
+           "ours original / best", "ours gim / best"]
+    htab = md_table(hdr, h_body)
+    summ = md_table(["data", "method", "points", *[f"bpvf at max HD {thr} %" for thr in BOUNDS]], s_body)
+    (out / "summary.md").write_text("## Every method at the three bounds\n\n" + htab
+                                    + "\n## Every curve\n\n" + summ)
+    write_csv(out / "summary.csv", h_csv)
+    write_csv(out / "summary_curves.csv", s_csv)
+    md.append("## Summary: the rate (bpvf) needed for max HD 0.3 / 0.1 / 0.03 %\n")
+    md.append("Bound: the largest symmetric HD of any measured frame, in % of that frame's diagonal. Rate "
+              "interpolated along each curve's lower envelope (log rate linear in log error); `<= x`: the "
+              "curve's cheapest point already meets the bound; 'not reached': no point does; '-': not "
+              "run on this animation. Ratios: ours / the best other method at the same bound (the "
+              "issue's goal is 0.5 or less).\n\n" + htab)
+    md.append("### Every curve at the three bounds\n\n" + summ)
+    md.append(reading(head))
     if failures:
         md.append("## Failed jobs\n")
         for k, p, err in failures:

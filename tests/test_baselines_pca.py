@@ -94,7 +94,7 @@ def chicken(datasets):
 def test_real_clip_round_trip_monotone_and_bounded(chicken):
     """chicken_crossing, 24 frames (it has a vertex no face uses: coded too)."""
     P, F = chicken
-    rows = pca_sweep(P, F, components=(2, 4, 8, 16), bits=(12,), layouts=("shape",))
+    rows = list(pca_sweep(P, F, components=(2, 4, 8, 16), bits=(12,), layouts=("shape",)))
     diag = np.linalg.norm(np.ptp(P, axis=1), axis=-1)  # per frame
     errs = []
     for r in rows:

@@ -354,15 +354,15 @@ def decode(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     return _unalign(_unmatrix((Q * step) @ Bq.T, layout, k, n), R, t), Fd
 
 
-def pca_sweep(P: np.ndarray, F: np.ndarray, components, bits, layouts=LAYOUTS, align: str = "rigid") -> list:
-    """Every (layout, components, bits) of the grid: list of dicts (as `encode`, without ``data``).
+def pca_sweep(P: np.ndarray, F: np.ndarray, components, bits, layouts=LAYOUTS, align: str = "rigid"):
+    """Every (layout, components, bits) of the grid, one at a time: yields dicts as `encode` does,
+    without ``data`` (a generator, so that only one decoded animation is held at once).
 
     The alignment, the eigen-decomposition and the connectivity are computed once per layout.
     """
     P = np.asarray(P, dtype=np.float64)
     k, n, _ = P.shape
     conn = connectivity(P[0], F)
-    out = []
     A, R, t, pose_bytes = align_frames(P[:, conn[1]], align)
     for layout in layouts:
         c_lim = min(k - 1, 3 * n) if layout == "shape" else min(3 * k, n)
@@ -375,5 +375,4 @@ def pca_sweep(P: np.ndarray, F: np.ndarray, components, bits, layouts=LAYOUTS, a
             for b in bits:
                 r = encode(P, F, c, b, layout, align, basis=(A, R, t, pose_bytes, M, B_full), conn=conn)
                 r.pop("data")
-                out.append(r)
-    return out
+                yield r

@@ -450,11 +450,20 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
             p1.append(("draco", {**base, "bits": b}))
         p1.append(("pca", dict(base)))
         p2.append(("skinres", {**base, "bits": list(RESIDUAL_BITS)}))
-    # the costly low targets after everything else (a run cut short then has whole curves down to
-    # 0.03 %), the Figure-3-only animations before them
-    late = [j for j in p2 if (j[1].get("target_error") or 1.0) < 0.03]
-    fig3 = [j for j in p2 if j not in late and j[1]["dataset"] in FIG3_ONLY]
-    return p1, [j for j in p2 if j not in late and j not in fig3] + fig3 + late
+    # run order (a run cut short keeps what the summary needs most): decompositions, PCA, Draco, SMA;
+    # then our target-error curves down to 0.03 % and the residual baseline, the width sweeps, and
+    # the costly lowest targets last
+    rank1 = {"decomp": 0, "pca": 1, "draco": 2, "sma": 3}
+    p1.sort(key=lambda j: rank1[j[0]])
+
+    def rank2(j):
+        t = j[1].get("target_error")
+        if j[0] == "skinres" or (t is not None and t >= 0.03):
+            return 0
+        return 2 if t is not None else 1
+
+    p2.sort(key=rank2)
+    return p1, p2
 
 
 def _run_one(kind: str, params: dict):

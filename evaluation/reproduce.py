@@ -60,22 +60,23 @@ WIDTHS = (32, 64, 128, 256, 512)  # the paper's level-of-detail sweep (connectiv
 WIDTHS_WIDE_ONLY_FULL = 512  # W = 512 costs minutes per job: measured on FULL only
 # our rate-distortion curves: the encoder's --target-error (largest error of any output vertex, % of
 # each frame's diagonal) at its default width, one curve per output mesh
-TARGETS = (0.5, 0.3, 0.1, 0.05, 0.03, 0.01)
+TARGETS = (0.5, 0.3, 0.1, 0.03, 0.01)
 CONNECTIVITIES = ("original", "gim")
+BOUND_TARGETS = (0.3, 0.1, 0.03)  # the summary's bounds: these points run first
 FULL = ("horse_gallop", "chicken_crossing")  # Table 1, Table 2, all baselines
 LIGHT = ("elastic_cow", "horse_collapse")  # Figure 3, Draco and the decomposition baselines
 FIG3_ONLY = ("dembones_bone", "cesiumman", "riggedfigure", "sydney_md2")  # Figure 3 only (widths)
 # file read per dataset (default anim.npz); the glTF ones bring their own skeleton (the encoder then
 # skins with ORCS, its choice for authored rigs)
 SOURCES = {"cesiumman": "CesiumMan.glb", "riggedfigure": "RiggedFigure.glb", "sydney_md2": "sydney.md2"}
-DRACO_BITS = tuple(range(7, 13))  # q12 is below 0.03 % already
-SMA_BONES = (16, 32, 48)
+DRACO_BITS = (8, 9, 10, 12)  # q8 is near 0.3 % max vertex error, q12 below 0.03 %
+SMA_BONES = (48,)  # 16 and 32 bones were further from every bound (results/ of the earlier runs)
 RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
 # PCA baseline grid (evaluation/baselines/pca.py): both layouts, rigid alignment; the points of the
 # grid on its lower (rate, max vertex error) envelope get the Hausdorff measurement, at most PCA_POINTS
-PCA_COMPONENTS = (4, 8, 12, 16, 24, 32, 48, 64, 96)
-PCA_BITS = (8, 10, 12, 14)
-PCA_POINTS = 10
+PCA_COMPONENTS = (8, 16, 24, 32, 48, 64, 96)
+PCA_BITS = (8, 10, 12)
+PCA_POINTS = 8
 FIG5 = {"dataset": "horse_gallop", "width": 128}
 FIG4 = {"dataset": "horse_gallop", "frame": 10, "widths": (64, 128, 256)}
 
@@ -149,9 +150,12 @@ def cached(kind: str, params: dict):
     if path.exists():
         with open(path, "rb") as fh:
             return pickle.load(fh)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = JOBS[kind](**params)
+    # wall time and this process's CPU time (all its threads): on a shared machine the CPU time is
+    # what the job would take alone on one core
     res["seconds"] = time.perf_counter() - t0
+    res["cpu_seconds"] = time.process_time() - c0
     CACHE.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as fh:
@@ -448,7 +452,7 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
                 p2.append(("ours", {**base, "connectivity": c, "target_error": t}))
         for b in DRACO_BITS:
             p1.append(("draco", {**base, "bits": b}))
-        p1.append(("pca", dict(base)))
+        p1.append(("pca", {**base, "components": list(PCA_COMPONENTS), "bits": list(PCA_BITS)}))
         p2.append(("skinres", {**base, "bits": list(RESIDUAL_BITS)}))
     # run order (a run cut short keeps what the summary needs most): decompositions, PCA, Draco, SMA;
     # then our target-error curves down to 0.03 % and the residual baseline, the width sweeps, and
@@ -458,9 +462,9 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
 
     def rank2(j):
         t = j[1].get("target_error")
-        if j[0] == "skinres" or (t is not None and t >= 0.03):
+        if j[0] == "skinres" or t in BOUND_TARGETS:
             return 0
-        return 2 if t is not None else 1
+        return {None: 2, min(TARGETS): 3}.get(t, 1)
 
     p2.sort(key=rank2)
     return p1, p2

@@ -525,13 +525,17 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
             last = err.strip().splitlines()[-1]
             md.append(f"- `{k} {json.dumps(p)}`: {last}\n")
     total_job = sum(float(r.get("seconds") or 0.0) for r in raw.values())
+    total_cpu = sum(float(r.get("cpu_seconds") or 0.0) for r in raw.values())
     timing = out / "timing.json"
     if seconds > 1.0 or not timing.exists():
         timing.write_text(json.dumps({"seconds_jobs_not_cached": round(seconds, 1),
-                                      "seconds_job_total": round(total_job, 1), "jobs": len(raw)}) + "\n")
+                                      "seconds_job_total": round(total_job, 1),
+                                      "cpu_seconds_job_total": round(total_cpu, 1),
+                                      "jobs": len(raw), "jobs_planned": len(jobs)}) + "\n")
     else:  # report-only: keep the timing of the run that computed the jobs
         seconds = json.loads(timing.read_text())["seconds_jobs_not_cached"]
     md.append(f"\n---\nRun: {seconds:.0f} s wall for the jobs not in the cache; {total_job:.0f} s of job "
-              f"time in total over {len(raw)} cached jobs (2 workers); {platform.platform()}, "
-              f"Python {platform.python_version()}.\n")
+              f"wall time and {total_cpu:.0f} s of job CPU time in total over {len(raw)} of {len(jobs)} "
+              f"planned jobs (2 workers; CPU time = what the jobs take alone, wall time includes other "
+              f"processes sharing the machine); {platform.platform()}, Python {platform.python_version()}.\n")
     (out / "README.md").write_text("\n".join(md))

@@ -527,14 +527,16 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
     total_job = sum(float(r.get("seconds") or 0.0) for r in raw.values())
     total_cpu = sum(float(r.get("cpu_seconds") or 0.0) for r in raw.values())
     timing = out / "timing.json"
-    if seconds > 1.0 or not timing.exists():
-        timing.write_text(json.dumps({"seconds_jobs_not_cached": round(seconds, 1),
-                                      "seconds_job_total": round(total_job, 1),
-                                      "cpu_seconds_job_total": round(total_cpu, 1),
-                                      "jobs": len(raw), "jobs_planned": len(jobs)}) + "\n")
-    else:  # report-only: keep the timing of the run that computed the jobs
-        seconds = json.loads(timing.read_text())["seconds_jobs_not_cached"]
-    md.append(f"\n---\nRun: {seconds:.0f} s wall for the jobs not in the cache; {total_job:.0f} s of job "
+    old = json.loads(timing.read_text()) if timing.exists() else {}
+    if seconds <= 1.0:  # report-only: keep the wall time of the run that computed the jobs
+        seconds = float(old.get("seconds_jobs_not_cached", 0.0))
+    timing.write_text(json.dumps({"seconds_jobs_not_cached": round(seconds, 1),
+                                  "seconds_job_total": round(total_job, 1),
+                                  "cpu_seconds_job_total": round(total_cpu, 1),
+                                  "jobs": len(raw), "jobs_planned": len(jobs)}) + "\n")
+    wall = (f"{seconds:.0f} s wall for the jobs not in the cache" if seconds > 1.0
+            else "report rebuilt from the cache (the run's wall time was not recorded)")
+    md.append(f"\n---\nRun: {wall}; {total_job:.0f} s of job "
               f"wall time and {total_cpu:.0f} s of job CPU time in total over {len(raw)} of {len(jobs)} "
               f"planned jobs (2 workers; CPU time = what the jobs take alone, wall time includes other "
               f"processes sharing the machine); {platform.platform()}, Python {platform.python_version()}.\n")

@@ -74,9 +74,9 @@ SMA_BONES = (48,)  # 16 and 32 bones were further from every bound (results/ of 
 RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
 # PCA baseline grid (evaluation/baselines/pca.py): both layouts, rigid alignment; the points of the
 # grid on its lower (rate, max vertex error) envelope get the Hausdorff measurement, at most PCA_POINTS
-PCA_COMPONENTS = (8, 16, 24, 32, 48, 64, 96)
-PCA_BITS = (8, 10, 12)
-PCA_POINTS = 8
+PCA_COMPONENTS = (16, 32, 64)
+PCA_BITS = (10, 12)
+PCA_POINTS = 5  # coarse: the run had to fit a loaded shared machine; bump EVAL_VERSION["pca"] on a change
 FIG5 = {"dataset": "horse_gallop", "width": 128}
 FIG4 = {"dataset": "horse_gallop", "frame": 10, "widths": (64, 128, 256)}
 

@@ -519,6 +519,20 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
               "issue's goal is 0.5 or less).\n\n" + htab)
     md.append("### Every curve at the three bounds\n\n" + summ)
     md.append(reading(head))
+    missing = {}
+    for kind, p in jobs:
+        if load_result(kind, p) is None:
+            what = kind
+            if kind == "ours":
+                t = p.get("target_error")
+                what = f"ours target {t}" if t else "ours width sweep / paper setting"
+            missing.setdefault(p["dataset"], []).append(what)
+    if missing:
+        md.append("## Planned jobs not in the cache (not run before this report was written)\n")
+        for ds, what in missing.items():
+            counts = {w: what.count(w) for w in dict.fromkeys(what)}
+            md.append(f"- {ds}: " + ", ".join(f"{w} x{c}" if c > 1 else w for w, c in counts.items()))
+        md.append("")
     if failures:
         md.append("## Failed jobs\n")
         for k, p, err in failures:

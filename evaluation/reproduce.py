@@ -301,15 +301,15 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         out["seconds_encode"] = time.perf_counter() - t0
         out["summary"] = {k: v for k, v in summary.items() if k != "output"}
         with ContainerReader(path) as r:
+            for sg in r.segments:  # segment members are listed once their segment is read
+                r.segment(sg.index)
             sizes = r.sizes()
         wide = summary["width"] >= 512
         ids = np.arange(a.n_frames) if all_frames else hd_frame_ids(a.n_frames, wide)
         with Decoder(path) as d:
-            m = d.manifest
-            dt_members = [d.video["member"], m["stream"]["dt_scales"]["member"]]
-            if m["stream"].get("dt_fix"):
-                dt_members.append(m["stream"]["dt_fix"]["member"])
-            out["bytes_dt"] = int(sum(sizes.get(x, 0) for x in dt_members))
+            # the DT's members of every segment ("s<i>/dt_video", ...)
+            dt_members = {"dt_video", "dt_scales", "dt_fix"}
+            out["bytes_dt"] = int(sum(v for x, v in sizes.items() if x.rsplit("/", 1)[-1] in dt_members))
             same = len(d.faces) == a.n_faces and connectivity == "original"
             kept = []
             t0 = time.perf_counter()

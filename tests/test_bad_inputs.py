@@ -60,8 +60,12 @@ def _video_cut(lib: dict, codec: str, n: int, dst: Path) -> None:
     src.write_bytes(lib[codec])
     with ContainerReader(src) as r, ContainerWriter(dst, r.manifest) as w:
         for name in r.names():
-            data = r.read(name)
-            w.add(name, data[:n] if name == "dt_video" else data, section=r.section(name))
+            w.add(name, r.read(name), section=r.section(name))
+        for sg in r.segments:
+            w.begin_segment(sg.first, sg.frames)
+            for name in r.segment(sg.index):
+                data = r.read(name)
+                w.add(name, data[:n] if name.endswith("/dt_video") else data, section="stream")
     src.unlink()
 
 

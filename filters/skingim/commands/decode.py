@@ -124,7 +124,8 @@ def _decode(args, out: Path, fmt: str) -> dict:
         frames = d.frames(start, stop, dt=not args.no_dt)
         if fmt == "npz":  # one (k,n,3) float32 array, written frame by frame
             with atomic_file(out) as fh:
-                count = write_npz_frames(finite_frames(frames), stop - start, d.n_vertices, d.faces, d.fps, fh)
+                count = write_npz_frames(finite_frames(frames), stop - start, d.n_vertices, d.faces,
+                                         d.fps, fh)
         else:  # frame files are streamed: memory does not grow with the frame count
             count = _write_folder(frames, d.faces, out, fmt, stop - start)
         seconds = time.perf_counter() - t0

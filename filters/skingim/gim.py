@@ -255,8 +255,6 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     -------
     GeometryImage with the exact texel correspondence (tri, bary) filled in.
     """
-    import xatlas
-
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if not (MIN_WIDTH <= int(width) <= MAX_WIDTH):
@@ -268,25 +266,7 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     t0 = time.perf_counter()
 
     report(0, 5, "charts")
-    atlas = xatlas.Atlas()
-    atlas.add_mesh(V.astype(np.float32), F.astype(np.uint32))
-    co = xatlas.ChartOptions()
-    for key, value in (chart_options or {}).items():
-        if not hasattr(co, key):
-            raise SkingimError(f"unknown xatlas chart option {key!r}")
-        setattr(co, key, value)
-    po = xatlas.PackOptions()
-    po.resolution = 1024
-    po.padding = 1
-    atlas.generate(co, po)
-    vmap, Fa, UVa = atlas[0]
-    vmap = vmap.astype(np.int64)
-    Fa = Fa.astype(np.int64)
-    if not np.array_equal(vmap[Fa], F):
-        raise SkingimError("xatlas changed the face order; cannot keep the texel correspondence")
-    UVa = UVa.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
-    chart0 = atlas.get_mesh_vertex_assignment(0)[1].astype(np.int64)
-    chart0[chart0 == 0xFFFFFFFF] = -1
+    vmap, Fa, UVa, chart0 = _atlas_charts(V, F, chart_options)
     t_charts = time.perf_counter() - t0
     gi = _build(V, F, vmap, Fa, UVa, chart0, width, padding, normals, bbox, report, None,
                 error_frames=error_frames)
@@ -322,6 +302,51 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     gi.info["seconds_charts"] = t_charts
     report(5, 5, "done")
     return gi
+
+
+# the charts of the last mesh: the codec builds the geometry image of one rest pose twice (the
+# second time with pinned vertices), and xatlas' chart search is the costliest part of a build
+_ATLAS_CACHE: dict = {}
+
+
+def _atlas_charts(V: np.ndarray, F: np.ndarray, chart_options: dict | None):
+    """xatlas charts of (V, F): (vmap (na,), Fa (m,3) atlas faces, UVa (na,2) in atlas texels,
+    chart0 (na,) chart of every atlas vertex, -1 outside charts). xatlas is deterministic, so the
+    result of the last mesh is kept (keyed by a digest of the arrays and the options) and
+    returned again, as copies, for the same input."""
+    import hashlib
+
+    import xatlas
+
+    Vf = np.ascontiguousarray(V, dtype=np.float32)
+    Fu = np.ascontiguousarray(F, dtype=np.uint32)
+    opts = sorted((chart_options or {}).items())
+    key = (hashlib.blake2b(Vf.tobytes() + b"|" + Fu.tobytes(), digest_size=16).hexdigest(), repr(opts))
+    hit = _ATLAS_CACHE.get(key)
+    if hit is not None:
+        return tuple(a.copy() for a in hit)
+    atlas = xatlas.Atlas()
+    atlas.add_mesh(Vf, Fu)
+    co = xatlas.ChartOptions()
+    for k, value in opts:
+        if not hasattr(co, k):
+            raise SkingimError(f"unknown xatlas chart option {k!r}")
+        setattr(co, k, value)
+    po = xatlas.PackOptions()
+    po.resolution = 1024
+    po.padding = 1
+    atlas.generate(co, po)
+    vmap, Fa, UVa = atlas[0]
+    vmap = vmap.astype(np.int64)
+    Fa = Fa.astype(np.int64)
+    if not np.array_equal(vmap[Fa], F):
+        raise SkingimError("xatlas changed the face order; cannot keep the texel correspondence")
+    UVa = UVa.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
+    chart0 = atlas.get_mesh_vertex_assignment(0)[1].astype(np.int64)
+    chart0[chart0 == 0xFFFFFFFF] = -1
+    _ATLAS_CACHE.clear()
+    _ATLAS_CACHE[key] = (vmap, Fa, UVa, chart0)
+    return vmap.copy(), Fa.copy(), UVa.copy(), chart0.copy()
 
 
 def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, chart_ids, mult=None,

@@ -76,6 +76,12 @@ class DecomposeParams:
     solver_iterations : int, default 60. Projected gradient steps of the weight solver.
     tolerance : float, default 1e-4. Stop when the relative RMSE improvement stays below this ...
     patience : int, default 3. ... for this many iterations.
+    max_fit_vertices : int, default 16384 (0: no limit). Meshes with more vertices are decomposed
+        on an evenly spread sample of this many vertices (initialization and alternation); every
+        vertex then gets its weights from `full_iterations` rounds of weight update and bone update
+        over all vertices, started from the weights of its nearest sampled vertex. Bones describe
+        the motion of parts, which a sample resolves; the cost of the full-mesh rounds is linear.
+    full_iterations : int, default 2. Full-mesh rounds after a sampled fit.
     """
 
     bones: int = 20
@@ -89,6 +95,8 @@ class DecomposeParams:
     solver_iterations: int = 60
     tolerance: float = 1e-4
     patience: int = 3
+    max_fit_vertices: int = 16384
+    full_iterations: int = 2
 
     def validate(self) -> DecomposeParams:
         checks = [
@@ -102,6 +110,9 @@ class DecomposeParams:
             (self.solver_iterations >= 1, "solver_iterations must be >= 1"),
             (self.tolerance >= 0, "tolerance must be >= 0"),
             (self.patience >= 1, "patience must be >= 1"),
+            (self.max_fit_vertices == 0 or self.max_fit_vertices >= 2 * self.bones,
+             "max_fit_vertices must be 0 or at least twice the bones"),
+            (self.full_iterations >= 1, "full_iterations must be >= 1"),
         ]
         for ok, msg in checks:
             if not ok:
@@ -363,13 +374,12 @@ def _simplex_qp_exact(G: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out
 
 
-def _neighbour_mean_matrix(F: np.ndarray, n: int):
-    """Sparse (n,n) row-normalized vertex adjacency (uniform Laplacian averaging)."""
+def _neighbour_mean_matrix(edges: tuple[np.ndarray, np.ndarray], n: int):
+    """Sparse (n,n) row-normalized vertex adjacency (uniform Laplacian averaging) of directed
+    edges (rows, cols)."""
     import scipy.sparse as sp
 
-    F = np.asarray(F, dtype=np.int64)
-    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]])
-    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]])
+    rows, cols = edges
     A = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
     A.data[:] = 1.0
     deg = np.asarray(A.sum(axis=1)).ravel()
@@ -656,6 +666,26 @@ def decompose(
     V = P[0].copy() if rest is None else np.asarray(rest, dtype=np.float64)
     if V.shape != (n, 3):
         raise SkingimError(f"decompose: rest pose must be ({n},3), got {V.shape}")
+    if p.max_fit_vertices and n > p.max_fit_vertices:
+        dec = _decompose_sampled(P, F, V, p, progress)
+    else:
+        dec = _solve(P, V, p, lambda: _face_edges(F), progress)
+    dec.seconds = time.perf_counter() - t0
+    return dec
+
+
+def _face_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the directed vertex adjacency of triangles F (both directions)."""
+    F = np.asarray(F, dtype=np.int64)
+    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]])
+    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]])
+    return rows, cols
+
+
+def _solve(P: np.ndarray, V: np.ndarray, p: DecomposeParams, edges, progress) -> Decomposition:
+    """The decomposition proper (module docstring) of frames P (k,n,3) float64 with rest pose V;
+    `edges()` gives the (rows, cols) adjacency of the smoothness term."""
+    k, n, _ = P.shape
     b = p.bones
     rng = np.random.default_rng(p.seed)
 
@@ -664,7 +694,7 @@ def decompose(
     st = _State(V - c0, P - c0)
     diag = float(np.linalg.norm(P.max(axis=(0, 1)) - P.min(axis=(0, 1))))
     lam = p.smoothness * k * diag**2
-    avg = _neighbour_mean_matrix(F, n) if lam > 0 else None
+    avg = _neighbour_mean_matrix(edges(), n) if lam > 0 else None
 
     labels, R, T = _initialize(st, b, p.init_iterations, rng, progress)
     W = np.zeros((n, b))
@@ -709,9 +739,54 @@ def decompose(
         params=p,
         iterations=done,
         history=history + [errs["rmse_pct"]],
-        seconds=time.perf_counter() - t0,
+        seconds=0.0,
         **errs,
     )
+
+
+
+def _decompose_sampled(P: np.ndarray, F: np.ndarray, V: np.ndarray, p: DecomposeParams,
+                       progress) -> Decomposition:
+    """`decompose` of a large mesh: the full solver on a uniform random sample of
+    `p.max_fit_vertices` vertices (smoothness over the sample's 6 nearest rest-pose neighbours),
+    then `p.full_iterations` rounds of weight update and bone update over every vertex, started
+    from the bones of the sample and the weights of each vertex's nearest sampled vertex."""
+    from scipy.spatial import cKDTree
+
+    k, n, _ = P.shape
+    rng = np.random.default_rng(p.seed)
+    sample = np.sort(rng.choice(n, size=int(p.max_fit_vertices), replace=False))
+    Vs = V[sample]
+    tree = cKDTree(Vs)
+    m = len(sample)
+    nk = min(7, m)
+
+    def knn_edges():
+        _, nb = tree.query(Vs, k=nk)
+        rows = np.repeat(np.arange(m), nk - 1)
+        cols = nb[:, 1:].ravel()
+        return np.concatenate([rows, cols]), np.concatenate([cols, rows])
+
+    sub = _solve(P[:, sample], Vs, p, knn_edges, progress)
+    _, near = tree.query(V, k=1)
+    W = np.ascontiguousarray(sub.W[near])
+    c0 = V.mean(axis=0)
+    st = _State(V - c0, P - c0)
+    # transforms of the centred coordinates: x' - c0 = R (x - c0) + (T + R c0 - c0)
+    M = _affine(sub.R, sub.T + np.einsum("kjab,b->kja", sub.R, c0) - c0)
+    diag = float(np.linalg.norm(P.max(axis=(0, 1)) - P.min(axis=(0, 1))))
+    lam = p.smoothness * k * diag**2
+    avg = _neighbour_mean_matrix(_face_edges(F), n) if lam > 0 else None
+    for _ in range(p.full_iterations):
+        _update_weights(st, W, M, p, lam, avg)
+        Y = _reconstruct(st, W, M)
+        _update_bones(st, W, M, Y, 1)
+    R = np.ascontiguousarray(M[..., :3])
+    T = M[..., 3] + c0 - np.einsum("kjab,b->kja", R, c0)
+    errs = decomposition_errors(P, Y.reshape(n, k, 3).transpose(1, 0, 2) + c0)
+    return Decomposition(V=V, W=W, R=R, T=np.ascontiguousarray(T), params=p,
+                         iterations=sub.iterations + p.full_iterations,
+                         history=sub.history + [errs["rmse_pct"]], seconds=0.0, **errs)
 
 
 def fit_transforms(frames, V: np.ndarray, W: np.ndarray, R0: np.ndarray, T0: np.ndarray,

@@ -960,15 +960,15 @@ def _triangulate_strips(UVp, Fa, chart_of_face, fn, Xq, vmap, Bedge, bseg_chart,
             X = b[0] @ V[F[faces[t[0]]]]
             return extra_base + len(extras) - 1, dequantize(quantize(X, offset, size), offset, size)
 
-        Tl, nb, na = _repair_strip(Tl, pts_uv, Xq[pts_id], S, chart_uv, fn[faces], pts_id, used, new_point)
+        Tl, nb, na = _repair_strip(Tl, pts_uv, Xq[pts_id], S, chart_uv, fn[faces], pts_id, used, new_point,
+                                   seam_lo=seam_lo)
         pts_id = np.concatenate([pts_id, extra_base + np.arange(len(extras) - n_extra_before)
                                  + n_extra_before])
         bad_before += nb
         bad_after += na
         Tg = pts_id[Tl]
-        for a, b in np.sort(np.concatenate([Tg[:, [0, 1]], Tg[:, [1, 2]], Tg[:, [2, 0]]]), axis=1):
-            if a >= seam_lo and b >= seam_lo:
-                used.add((int(a), int(b)))
+        Eg = np.sort(np.concatenate([Tg[:, [0, 1]], Tg[:, [1, 2]], Tg[:, [2, 0]]]), axis=1)
+        used.update(map(tuple, Eg[Eg[:, 0] >= seam_lo].tolist()))
         out.append(Tg)
     strip = np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)
     return strip, extras, {"strip_bad_before": bad_before, "strip_bad_after": bad_after,
@@ -997,7 +997,43 @@ def _folded_cells(interior: np.ndarray, Xq: np.ndarray, tri: np.ndarray, fn: np.
 
 
 def _locate(P: np.ndarray, tri_uv: np.ndarray):
-    """Chart face under each UV point P (p,2) and its barycentrics (best face when none contains it)."""
+    """Chart face under each UV point P (p,2) and its barycentrics (best face when none contains it).
+
+    The best face maximizes the smallest barycentric coordinate of the point (ties: the lowest
+    face index). Small inputs test every pair; larger ones first test the 8 faces with the nearest
+    centroids (KD-tree): a point strictly inside one of them (smallest coordinate above 1e-9) has
+    found the unique face containing it (chart faces do not overlap in UV), any other point is
+    tested against every face, so the result equals the all-pairs one."""
+    m = len(tri_uv)
+    if len(P) * m <= 1 << 16 or m <= 8:
+        return _locate_pairs(P, tri_uv)
+    from scipy.spatial import cKDTree
+
+    _, cand = cKDTree(tri_uv.mean(axis=1)).query(P, k=8)
+    T = tri_uv[cand]  # (p,8,3,2)
+    a = T[:, :, 0]
+    v0 = T[:, :, 1] - a
+    v1 = T[:, :, 2] - a
+    d = P[:, None] - a
+    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / den
+        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / den
+    worst = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
+    worst = np.where(np.isfinite(worst), worst, -np.inf)
+    j = np.argmax(worst, axis=1)
+    r = np.arange(len(P))
+    t = cand[r, j]
+    b = np.clip(np.stack([1 - l1[r, j] - l2[r, j], l1[r, j], l2[r, j]], 1), 0, 1)
+    b = b / b.sum(axis=1, keepdims=True)
+    rest = np.flatnonzero(~(worst[r, j] > 1e-9))
+    if len(rest):
+        t[rest], b[rest] = _locate_pairs(P[rest], tri_uv)
+    return t, b
+
+
+def _locate_pairs(P: np.ndarray, tri_uv: np.ndarray):
+    """`_locate` by testing every point against every face."""
     a = tri_uv[None, :, 0]
     v0 = tri_uv[None, :, 1] - a
     v1 = tri_uv[None, :, 2] - a
@@ -1019,7 +1055,8 @@ def _source_normal(P: np.ndarray, tri_uv: np.ndarray, tri_n: np.ndarray) -> np.n
     return tri_n[_locate(P, tri_uv)[0]]
 
 
-def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_flips: int = 200):
+def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_flips: int = 200,
+                  seam_lo: int = 0):
     """Edge flips that repair strip triangles.
 
     A triangle is bad when its 3-D normal (quantized positions) opposes the source face under its
@@ -1029,6 +1066,9 @@ def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_f
     good.
 
     A taken chord that no flip frees is split by `new_point(uv) -> (global id, xyz)`.
+
+    Every pair in `used` is of global ids >= `seam_lo` (seam texels), so only the edges between two
+    such points are looked up.
 
     Returns (T, bad before, bad after); T may refer to points appended after the given ones, in the
     order new_point created them.
@@ -1043,7 +1083,10 @@ def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_f
         n = np.cross(xyz[T[:, 1]] - xyz[T[:, 0]], xyz[T[:, 2]] - xyz[T[:, 0]])
         ref = _source_normal(uv[T].mean(axis=1), tri_uv, tri_n)
         bad = (np.sum(n * ref, axis=1) <= 0) | (np.linalg.norm(n, axis=1) == 0)
-        for t, (a, b, c) in enumerate(T):
+        seam = np.asarray(gid)[T] >= seam_lo
+        both = seam & np.roll(seam, -1, axis=1)  # edges (a, b), (b, c), (c, a)
+        for t in np.flatnonzero(both.any(axis=1)):
+            a, b, c = T[t]
             if chord_taken(a, b) or chord_taken(b, c) or chord_taken(c, a):
                 bad[t] = True
         return bad

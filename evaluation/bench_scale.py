@@ -21,7 +21,11 @@ bound of the Hausdorff distance), plus each stage's own quality figure (decompos
 vertex-map fit). The last line gives the log-log slope of time against vertices per stage and for
 the static conversion (least squares over the sizes).
 
-Usage: python evaluation/bench_scale.py [--levels 0,1,2] [--frames 48] [--out DIR]
+Usage: python evaluation/bench_scale.py [--levels 0,1,2] [--frames 48] [--out DIR] [--threads 1]
+    [--encoder-map]
+
+The vertex map is `skingim.spatial.original_vertex_map` (chunked, bit-identical to the encoder's)
+unless `--encoder-map`: the encoder's own call is swapped for it once the codec refactor is merged.
 
 Timings on a shared machine are upper bounds. The stage names follow the encoder's functions: after
 a refactor of the encoder, `_HOOKS` is the one place to update.
@@ -91,7 +95,7 @@ def _stage_seconds(events: list, t0: float, t_static: float, t_end: float, cpu: 
             "geometry_images_built": len(gims)}
 
 
-def child(level: int, frames: int | None, out_dir: Path) -> dict:
+def child(level: int, frames: int | None, out_dir: Path, swap_map: bool = True) -> dict:
     from skingim.animation import Animation
     from skingim.decompose import decomposition_errors, lbs
 
@@ -102,6 +106,13 @@ def child(level: int, frames: int | None, out_dir: Path) -> dict:
                      name=f"horse_gallop_sub{level}")
     del data
     events, results = [], {}
+    if swap_map:
+        # the chunked, bit-identical vertex map of skingim.spatial in place of the encoder's
+        # one-shot one (whose (16, n, 16, 3) arrays take GBs at 135k vertices)
+        import skingim.encoder
+        import skingim.spatial
+
+        skingim.encoder.original_vertex_map = skingim.spatial.original_vertex_map
     _hook(events, results)
     from skingim.encoder import encode_animation
 
@@ -161,10 +172,14 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", default="0,1,2", help="subdivision levels (default 0,1,2)")
     ap.add_argument("--frames", type=int, default=None, help="first N frames only (default all 48)")
     ap.add_argument("--out", default=None, help="folder for the .sgim files (default a temp folder)")
+    ap.add_argument("--encoder-map", action="store_true",
+                    help="time the encoder's own vertex map instead of skingim.spatial's chunked one")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="BLAS threads of each run (default 1: CPU seconds then count work, not spinning)")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
-        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out))) + "\n")
+        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out), not a.encoder_map)) + "\n")
         return 0
     levels = [int(x) for x in a.levels.split(",")]
     rows = []
@@ -174,7 +189,12 @@ def main(argv=None) -> int:
             cmd = [sys.executable, __file__, "--child", str(lv), "--out", str(out)]
             if a.frames:
                 cmd += ["--frames", str(a.frames)]
-            res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if a.encoder_map:
+                cmd.append("--encoder-map")
+            env = dict(os.environ)
+            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+                env[var] = str(a.threads)
+            res = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
             if res.returncode != 0:
                 sys.stderr.write(res.stderr)
                 return 1
@@ -183,7 +203,8 @@ def main(argv=None) -> int:
             sys.stdout.write(json.dumps(row) + "\n")
             sys.stdout.flush()
     if len(rows) >= 2:
-        info = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version()}
+        info = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
+                "blas_threads": a.threads, "vertex_map": "encoder" if a.encoder_map else "skingim.spatial"}
         sys.stdout.write(json.dumps({"slope_log_time_vs_log_vertices": slopes(rows),
                                      "slope_log_cpu_vs_log_vertices": slopes(rows, "cpu_seconds"),
                                      **info}) + "\n")

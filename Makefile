@@ -43,6 +43,7 @@ bench:
 	$(VPY) evaluation/bench_video.py
 	$(VPY) evaluation/bench_draco.py
 	$(VPY) evaluation/bench_decompose.py
+	nice -n 10 $(VPY) evaluation/bench_scale.py
 
 # the paper's tables and figures plus the baselines, measured on the shared data -> results/
 reproduce:

@@ -208,3 +208,31 @@ def test_transforms_of_unfitted_frames_follow_the_weights(datasets):
     assert rms_out < 1.2 * dec.rmse_pct
     assert rms < 0.5 * rms_near
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
+
+
+def test_sampled_fit_matches_full_fit_on_a_skinned_snake():
+    """A mesh above max_fit_vertices is fitted on a vertex sample and then on every vertex: on a
+    skinned snake (ground-truth LBS with 6 bones plus a small wobble) its error stays within 15 %
+    of the full fit's, and every vertex gets convex weights."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from datasets_scripts.synthetic import snake
+
+    d = snake(n_vertices=3000, frames=20, bones=6)
+    P, F = d["vertices"].astype(np.float64), d["faces"]
+    base = DecomposeParams(bones=6, iterations=6)
+    full = decompose(P, F, base)
+    samp = decompose(P, F, DecomposeParams(bones=6, iterations=6, max_fit_vertices=600))
+    assert samp.W.shape == (P.shape[1], 6)
+    np.testing.assert_allclose(samp.W.sum(axis=1), 1.0, atol=1e-9)
+    assert samp.W.min() >= 0 and (samp.W > 0).sum(axis=1).max() <= base.max_influences
+    assert samp.rmse_pct <= 1.15 * full.rmse_pct
+    assert samp.iterations > base.full_iterations
+    # below the limit the sampled path is not taken: identical to max_fit_vertices=0
+    same = decompose(P, F, DecomposeParams(bones=6, iterations=6, max_fit_vertices=0))
+    np.testing.assert_array_equal(same.W, full.W)
+    np.testing.assert_array_equal(same.R, full.R)
+    with pytest.raises(SkingimError):
+        decompose(P, F, DecomposeParams(bones=6, max_fit_vertices=5))

@@ -57,6 +57,7 @@ bench:
 	$(VPY) evaluation/bench_decompose.py
 	$(VPY) evaluation/bench_segments.py
 	$(VPY) evaluation/bench_memory.py
+	nice -n 10 $(VPY) evaluation/bench_scale.py
 
 # the paper's tables and figures plus the baselines, measured on the shared data -> results/
 reproduce:

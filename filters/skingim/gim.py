@@ -255,8 +255,6 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     -------
     GeometryImage with the exact texel correspondence (tri, bary) filled in.
     """
-    import xatlas
-
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if not (MIN_WIDTH <= int(width) <= MAX_WIDTH):
@@ -268,25 +266,7 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     t0 = time.perf_counter()
 
     report(0, 5, "charts")
-    atlas = xatlas.Atlas()
-    atlas.add_mesh(V.astype(np.float32), F.astype(np.uint32))
-    co = xatlas.ChartOptions()
-    for key, value in (chart_options or {}).items():
-        if not hasattr(co, key):
-            raise SkingimError(f"unknown xatlas chart option {key!r}")
-        setattr(co, key, value)
-    po = xatlas.PackOptions()
-    po.resolution = 1024
-    po.padding = 1
-    atlas.generate(co, po)
-    vmap, Fa, UVa = atlas[0]
-    vmap = vmap.astype(np.int64)
-    Fa = Fa.astype(np.int64)
-    if not np.array_equal(vmap[Fa], F):
-        raise SkingimError("xatlas changed the face order; cannot keep the texel correspondence")
-    UVa = UVa.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
-    chart0 = atlas.get_mesh_vertex_assignment(0)[1].astype(np.int64)
-    chart0[chart0 == 0xFFFFFFFF] = -1
+    vmap, Fa, UVa, chart0 = _atlas_charts(V, F, chart_options)
     t_charts = time.perf_counter() - t0
     gi = _build(V, F, vmap, Fa, UVa, chart0, width, padding, normals, bbox, report, None,
                 error_frames=error_frames)
@@ -322,6 +302,51 @@ def generate_gim(V: np.ndarray, F: np.ndarray, width: int = 256, *, chart_option
     gi.info["seconds_charts"] = t_charts
     report(5, 5, "done")
     return gi
+
+
+# the charts of the last mesh: the codec builds the geometry image of one rest pose twice (the
+# second time with pinned vertices), and xatlas' chart search is the costliest part of a build
+_ATLAS_CACHE: dict = {}
+
+
+def _atlas_charts(V: np.ndarray, F: np.ndarray, chart_options: dict | None):
+    """xatlas charts of (V, F): (vmap (na,), Fa (m,3) atlas faces, UVa (na,2) in atlas texels,
+    chart0 (na,) chart of every atlas vertex, -1 outside charts). xatlas is deterministic, so the
+    result of the last mesh is kept (keyed by a digest of the arrays and the options) and
+    returned again, as copies, for the same input."""
+    import hashlib
+
+    import xatlas
+
+    Vf = np.ascontiguousarray(V, dtype=np.float32)
+    Fu = np.ascontiguousarray(F, dtype=np.uint32)
+    opts = sorted((chart_options or {}).items())
+    key = (hashlib.blake2b(Vf.tobytes() + b"|" + Fu.tobytes(), digest_size=16).hexdigest(), repr(opts))
+    hit = _ATLAS_CACHE.get(key)
+    if hit is not None:
+        return tuple(a.copy() for a in hit)
+    atlas = xatlas.Atlas()
+    atlas.add_mesh(Vf, Fu)
+    co = xatlas.ChartOptions()
+    for k, value in opts:
+        if not hasattr(co, k):
+            raise SkingimError(f"unknown xatlas chart option {k!r}")
+        setattr(co, k, value)
+    po = xatlas.PackOptions()
+    po.resolution = 1024
+    po.padding = 1
+    atlas.generate(co, po)
+    vmap, Fa, UVa = atlas[0]
+    vmap = vmap.astype(np.int64)
+    Fa = Fa.astype(np.int64)
+    if not np.array_equal(vmap[Fa], F):
+        raise SkingimError("xatlas changed the face order; cannot keep the texel correspondence")
+    UVa = UVa.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
+    chart0 = atlas.get_mesh_vertex_assignment(0)[1].astype(np.int64)
+    chart0[chart0 == 0xFFFFFFFF] = -1
+    _ATLAS_CACHE.clear()
+    _ATLAS_CACHE[key] = (vmap, Fa, UVa, chart0)
+    return vmap.copy(), Fa.copy(), UVa.copy(), chart0.copy()
 
 
 def _build(V, F, vmap, Fa, UVa0, chart0, width, padding, normals, bbox, report, chart_ids, mult=None,
@@ -935,15 +960,15 @@ def _triangulate_strips(UVp, Fa, chart_of_face, fn, Xq, vmap, Bedge, bseg_chart,
             X = b[0] @ V[F[faces[t[0]]]]
             return extra_base + len(extras) - 1, dequantize(quantize(X, offset, size), offset, size)
 
-        Tl, nb, na = _repair_strip(Tl, pts_uv, Xq[pts_id], S, chart_uv, fn[faces], pts_id, used, new_point)
+        Tl, nb, na = _repair_strip(Tl, pts_uv, Xq[pts_id], S, chart_uv, fn[faces], pts_id, used, new_point,
+                                   seam_lo=seam_lo)
         pts_id = np.concatenate([pts_id, extra_base + np.arange(len(extras) - n_extra_before)
                                  + n_extra_before])
         bad_before += nb
         bad_after += na
         Tg = pts_id[Tl]
-        for a, b in np.sort(np.concatenate([Tg[:, [0, 1]], Tg[:, [1, 2]], Tg[:, [2, 0]]]), axis=1):
-            if a >= seam_lo and b >= seam_lo:
-                used.add((int(a), int(b)))
+        Eg = np.sort(np.concatenate([Tg[:, [0, 1]], Tg[:, [1, 2]], Tg[:, [2, 0]]]), axis=1)
+        used.update(map(tuple, Eg[Eg[:, 0] >= seam_lo].tolist()))
         out.append(Tg)
     strip = np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)
     return strip, extras, {"strip_bad_before": bad_before, "strip_bad_after": bad_after,
@@ -972,7 +997,43 @@ def _folded_cells(interior: np.ndarray, Xq: np.ndarray, tri: np.ndarray, fn: np.
 
 
 def _locate(P: np.ndarray, tri_uv: np.ndarray):
-    """Chart face under each UV point P (p,2) and its barycentrics (best face when none contains it)."""
+    """Chart face under each UV point P (p,2) and its barycentrics (best face when none contains it).
+
+    The best face maximizes the smallest barycentric coordinate of the point (ties: the lowest
+    face index). Small inputs test every pair; larger ones first test the 8 faces with the nearest
+    centroids (KD-tree): a point strictly inside one of them (smallest coordinate above 1e-9) has
+    found the unique face containing it (chart faces do not overlap in UV), any other point is
+    tested against every face, so the result equals the all-pairs one."""
+    m = len(tri_uv)
+    if len(P) * m <= 1 << 16 or m <= 8:
+        return _locate_pairs(P, tri_uv)
+    from scipy.spatial import cKDTree
+
+    _, cand = cKDTree(tri_uv.mean(axis=1)).query(P, k=8)
+    T = tri_uv[cand]  # (p,8,3,2)
+    a = T[:, :, 0]
+    v0 = T[:, :, 1] - a
+    v1 = T[:, :, 2] - a
+    d = P[:, None] - a
+    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / den
+        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / den
+    worst = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
+    worst = np.where(np.isfinite(worst), worst, -np.inf)
+    j = np.argmax(worst, axis=1)
+    r = np.arange(len(P))
+    t = cand[r, j]
+    b = np.clip(np.stack([1 - l1[r, j] - l2[r, j], l1[r, j], l2[r, j]], 1), 0, 1)
+    b = b / b.sum(axis=1, keepdims=True)
+    rest = np.flatnonzero(~(worst[r, j] > 1e-9))
+    if len(rest):
+        t[rest], b[rest] = _locate_pairs(P[rest], tri_uv)
+    return t, b
+
+
+def _locate_pairs(P: np.ndarray, tri_uv: np.ndarray):
+    """`_locate` by testing every point against every face."""
     a = tri_uv[None, :, 0]
     v0 = tri_uv[None, :, 1] - a
     v1 = tri_uv[None, :, 2] - a
@@ -994,7 +1055,8 @@ def _source_normal(P: np.ndarray, tri_uv: np.ndarray, tri_n: np.ndarray) -> np.n
     return tri_n[_locate(P, tri_uv)[0]]
 
 
-def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_flips: int = 200):
+def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_flips: int = 200,
+                  seam_lo: int = 0):
     """Edge flips that repair strip triangles.
 
     A triangle is bad when its 3-D normal (quantized positions) opposes the source face under its
@@ -1004,6 +1066,9 @@ def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_f
     good.
 
     A taken chord that no flip frees is split by `new_point(uv) -> (global id, xyz)`.
+
+    Every pair in `used` is of global ids >= `seam_lo` (seam texels), so only the edges between two
+    such points are looked up.
 
     Returns (T, bad before, bad after); T may refer to points appended after the given ones, in the
     order new_point created them.
@@ -1018,7 +1083,10 @@ def _repair_strip(T, uv, xyz, S, tri_uv, tri_n, gid, used, new_point=None, max_f
         n = np.cross(xyz[T[:, 1]] - xyz[T[:, 0]], xyz[T[:, 2]] - xyz[T[:, 0]])
         ref = _source_normal(uv[T].mean(axis=1), tri_uv, tri_n)
         bad = (np.sum(n * ref, axis=1) <= 0) | (np.linalg.norm(n, axis=1) == 0)
-        for t, (a, b, c) in enumerate(T):
+        seam = np.asarray(gid)[T] >= seam_lo
+        both = seam & np.roll(seam, -1, axis=1)  # edges (a, b), (b, c), (c, a)
+        for t in np.flatnonzero(both.any(axis=1)):
+            a, b, c = T[t]
             if chord_taken(a, b) or chord_taken(b, c) or chord_taken(c, a):
                 bad[t] = True
         return bad

@@ -277,8 +277,6 @@ def test_bad_input(case, lib, tmp_path, monkeypatch, capfd):
     assert snapshot(tmp_path) == before
 
 
-@pytest.mark.xfail(strict=True, reason="needs the merge follow-up: encode must call "
-                   "skingim.io.require_surface before the geometry image (today an IndexError in gim)")
 def test_zero_area_mesh_encode(lib, tmp_path, monkeypatch, capfd):
     _zero_area(tmp_path, lib)
     monkeypatch.chdir(tmp_path)

@@ -46,6 +46,7 @@ from skingim.codec.vertex_map import decode_vertex_map
 from skingim.container import ContainerReader
 from skingim.errors import FormatError, SkingimError
 from skingim.gim import GeometryImage, dequantize
+from skingim.limits import preflight
 from skingim.skinning.maps import decode_ism, decode_wsm
 from skingim.skinning.texel import TexelSkinner
 from skingim.video import decode_video
@@ -66,10 +67,13 @@ class Decoder:
 
     def __init__(self, path):
         self.path = Path(path)
+        # integrity, declared shapes against the limits and every rest member's expansion, before
+        # anything is allocated; each segment is verified when it is first read
+        preflight(path, segments=False)
         self.reader = ContainerReader(path)
-        self.manifest = self.reader.manifest
-        m = self.header = Manifest.from_json(self.manifest, path)
         try:
+            self.manifest = self.reader.manifest
+            m = self.header = Manifest.from_json(self.manifest, path)
             gi, ism, wsm, cor = read_rest_package(self.reader, m)
             self.gim, self.lin = gi, gi.vertex_texels()
             self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
@@ -91,10 +95,15 @@ class Decoder:
             self.fix_domain = m.corrections.domain if m.corrections is not None else None
             self._seg: tuple | None = None  # the last segment decoded: (index, _SegmentData)
         except FormatError as exc:
+            self.reader.close()
             msg = str(exc)
             raise FormatError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
         except (ValueError, TypeError, KeyError, IndexError) as exc:
+            self.reader.close()
             raise FormatError(f"{path}: malformed stream ({type(exc).__name__}: {exc})") from None
+        except BaseException:
+            self.reader.close()
+            raise
 
     def _centers(self, gi, X, idx, w, cor):
         """ORCS centers of rotation: the stored texture, or recomputed from the decoded rest mesh."""

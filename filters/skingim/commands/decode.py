@@ -95,7 +95,6 @@ def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
 
 
 def run(args) -> dict:
-    from skingim.limits import preflight
     from skingim.outputs import claim_file, claim_frame_folder, install_signal_handlers
 
     install_signal_handlers()
@@ -104,10 +103,7 @@ def run(args) -> dict:
         out = claim_file(args.output, inputs=[args.input], force=args.force, create=False)
     else:
         out = claim_frame_folder(args.output, inputs=[args.input])
-    with naming(args.input):
-        # integrity, declared shapes and rest member expansion, before any allocation; the segments
-        # are verified as they are read, and only those of --frames are
-        preflight(args.input, segments=False)
+    with naming(args.input):  # the Decoder checks the file before it allocates anything
         return _decode(args, out, fmt)
 
 

@@ -29,7 +29,7 @@ def register(sub) -> None:
 def run(args) -> dict:
     from skingim.codec.encoder import encode_animation
     from skingim.codec.settings import EncodeSettings, options
-    from skingim.io import load_animation
+    from skingim.io import load_animation, require_surface
     from skingim.outputs import claim_file, install_signal_handlers
     from skingim.progress import TqdmProgress, null_progress
 
@@ -38,6 +38,7 @@ def run(args) -> dict:
     install_signal_handlers()
     claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
     anim = load_animation(args.path)
+    require_surface(anim.rest_pose, anim.F, str(args.path))  # nothing to parameterize otherwise
     bar = null_progress if args.progress is False else TqdmProgress("encode", force=bool(args.progress))
     try:
         out = encode_animation(anim, args.output, settings, progress=bar)

@@ -22,13 +22,9 @@ vertex-map fit). The last line gives the log-log slope of time against vertices 
 the static conversion (least squares over the sizes).
 
 Usage: python evaluation/bench_scale.py [--levels 0,1,2] [--frames 48] [--out DIR] [--threads 1]
-    [--encoder-map]
 
-The vertex map is `skingim.spatial.original_vertex_map` (chunked, bit-identical to the encoder's)
-unless `--encoder-map`: the encoder's own call is swapped for it once the codec refactor is merged.
-
-Timings on a shared machine are upper bounds. The stage names follow the encoder's functions: after
-a refactor of the encoder, `_HOOKS` is the one place to update.
+Timings on a shared machine are upper bounds. The stage names follow the codec stages' functions:
+after a refactor of the encoder, `_HOOKS` is the one place to update.
 """
 
 from __future__ import annotations
@@ -51,9 +47,10 @@ sys.path.insert(0, str(ROOT))
 DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
 STAGES = ("decomposition", "geometry_image", "vertex_map", "skinning_maps", "rest_members")
 # (module, attribute) of the calls the timeline records
-_HOOKS = [("skingim.encoder", "_decompose_long"), ("skingim.encoder", "_rest_gim"),
-          ("skingim.encoder", "original_vertex_map"), ("skingim.encoder", "prune_weights"),
-          ("skingim.encoder", "decode_wsm"), ("skingim.video", "encode_video")]
+_REST = "skingim.codec.stages.rest"
+_HOOKS = [("skingim.codec.stages.skeleton", "_decompose_long"), (_REST, "_rest_gim"),
+          (_REST, "original_vertex_map"), (_REST, "prune_weights"), (_REST, "decode_wsm"),
+          ("skingim.codec.stages.stream", "encode_video")]
 
 
 def _hook(events: list, results: dict):
@@ -95,7 +92,7 @@ def _stage_seconds(events: list, t0: float, t_static: float, t_end: float, cpu: 
             "geometry_images_built": len(gims)}
 
 
-def child(level: int, frames: int | None, out_dir: Path, swap_map: bool = True) -> dict:
+def child(level: int, frames: int | None, out_dir: Path) -> dict:
     from skingim.animation import Animation
     from skingim.decompose import decomposition_errors, lbs
 
@@ -106,13 +103,6 @@ def child(level: int, frames: int | None, out_dir: Path, swap_map: bool = True) 
                      name=f"horse_gallop_sub{level}")
     del data
     events, results = [], {}
-    if swap_map:
-        # the chunked, bit-identical vertex map of skingim.spatial in place of the encoder's
-        # one-shot one (whose (16, n, 16, 3) arrays take GBs at 135k vertices)
-        import skingim.encoder
-        import skingim.spatial
-
-        skingim.encoder.original_vertex_map = skingim.spatial.original_vertex_map
     _hook(events, results)
     from skingim.encoder import encode_animation
 
@@ -172,14 +162,12 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", default="0,1,2", help="subdivision levels (default 0,1,2)")
     ap.add_argument("--frames", type=int, default=None, help="first N frames only (default all 48)")
     ap.add_argument("--out", default=None, help="folder for the .sgim files (default a temp folder)")
-    ap.add_argument("--encoder-map", action="store_true",
-                    help="time the encoder's own vertex map instead of skingim.spatial's chunked one")
     ap.add_argument("--threads", type=int, default=1,
                     help="BLAS threads of each run (default 1: CPU seconds then count work, not spinning)")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
-        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out), not a.encoder_map)) + "\n")
+        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out))) + "\n")
         return 0
     levels = [int(x) for x in a.levels.split(",")]
     rows = []
@@ -189,8 +177,6 @@ def main(argv=None) -> int:
             cmd = [sys.executable, __file__, "--child", str(lv), "--out", str(out)]
             if a.frames:
                 cmd += ["--frames", str(a.frames)]
-            if a.encoder_map:
-                cmd.append("--encoder-map")
             env = dict(os.environ)
             for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
                 env[var] = str(a.threads)
@@ -204,7 +190,7 @@ def main(argv=None) -> int:
             sys.stdout.flush()
     if len(rows) >= 2:
         info = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
-                "blas_threads": a.threads, "vertex_map": "encoder" if a.encoder_map else "skingim.spatial"}
+                "blas_threads": a.threads}
         sys.stdout.write(json.dumps({"slope_log_time_vs_log_vertices": slopes(rows),
                                      "slope_log_cpu_vs_log_vertices": slopes(rows, "cpu_seconds"),
                                      **info}) + "\n")

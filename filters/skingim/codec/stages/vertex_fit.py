@@ -4,7 +4,10 @@ three reconstructed vertices (the ``vertex_map`` member codes the result).
 A seam vertex is its own seam texel (weight 1): one texel per chart-boundary or pinned vertex, so it
 has one value whatever the lossy video does. Any other vertex considers the 16 nearest
 reconstructed rest triangles and takes the one whose least-squares coefficients, fitted over the
-sampled frames' texel targets, give the smallest worst-frame error.
+sampled frames' texel targets, give the smallest worst-frame error. Vertices are processed
+`CHUNK` at a time: the fit holds (frames, vertices, candidates, 3) arrays, about 4 GB for 135k
+vertices and 16 frames at once, and each vertex's result depends only on its own row, so the
+chunked map equals the one-shot one.
 """
 
 from __future__ import annotations
@@ -15,17 +18,21 @@ __all__ = ["original_vertex_map", "closest_on_triangles"]
 
 CANDIDATES = 16  # reconstructed triangles considered per vertex
 COEFF_RANGE = (-0.25, 1.25)  # least-squares coefficients are clipped to it
+# vertices per chunk: 16 frames x 16 candidates x 3 x 8 bytes = 6 kB per vertex and array
+CHUNK = 8192
 
 
 def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np.ndarray,
-                        targets: np.ndarray | None = None, Ps: np.ndarray | None = None):
+                        targets: np.ndarray | None = None, Ps: np.ndarray | None = None,
+                        chunk: int = CHUNK):
     """Express each source vertex as a fixed combination of 3 reconstructed vertices.
 
     Parameters
     ----------
     gi : GeometryImage (with seam_vertex); V (n,3), F (m,3) source rest mesh; Vr (nv,3), Fr (mr,3)
     the decoded rest reconstruction; targets (s,nv,3) the texel targets of s sampled frames and Ps
-    (s,n,3) the source vertices of those frames (without them the closest rest point is used)
+    (s,n,3) the source vertices of those frames (without them the closest rest point is used);
+    chunk : vertices per chunk
 
     Returns
     -------
@@ -50,11 +57,15 @@ def original_vertex_map(gi, V: np.ndarray, F: np.ndarray, Vr: np.ndarray, Fr: np
         ok = sv >= 0
         ids[sv[ok], :] = vid[seam_lin[ok]][:, None]
         done[sv[ok]] = True
-    todo = np.flatnonzero(~done)
-    if len(todo):
-        A, B, Cc = Vr[Fr[:, 0]], Vr[Fr[:, 1]], Vr[Fr[:, 2]]
-        tree = cKDTree((A + B + Cc) / 3.0)
-        kq = min(CANDIDATES, len(Fr))
+    todo_all = np.flatnonzero(~done)
+    if len(todo_all) == 0:
+        return ids, bary, err
+    A, B, Cc = Vr[Fr[:, 0]], Vr[Fr[:, 1]], Vr[Fr[:, 2]]
+    tree = cKDTree((A + B + Cc) / 3.0)
+    kq = min(CANDIDATES, len(Fr))
+    step = max(1, int(chunk))
+    for s0 in range(0, len(todo_all), step):
+        todo = todo_all[s0:s0 + step]
         _, cand = tree.query(V[todo], k=kq)
         cand = cand.reshape(len(todo), kq)
         u, v, dist = closest_on_triangles(V[todo][:, None, :], A[cand], B[cand], Cc[cand])

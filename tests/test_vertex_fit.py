@@ -1,13 +1,12 @@
 """Scaling kernels: the chunked vertex map equals the one-shot one; midpoint subdivision."""
 
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from skingim.codec.stages.vertex_fit import closest_on_triangles, original_vertex_map
 from skingim.gim import generate_gim
-from skingim.spatial import closest_on_triangles, original_vertex_map
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from datasets_scripts.subdivide import midpoint_subdivide  # noqa: E402
@@ -41,21 +40,6 @@ def test_chunked_map_equals_one_shot(horse_map_inputs):
     np.testing.assert_allclose(np.linalg.norm(rec - P, axis=2).max(axis=0), err, rtol=1e-9, atol=1e-12)
     diag = np.linalg.norm(V.max(axis=0) - V.min(axis=0))
     assert np.median(err) < 1e-3 * diag  # most vertices sit on the reconstruction
-
-
-def test_chunked_map_equals_encoder_map(horse_map_inputs):
-    """Bit-identical to the encoder's one-shot map, for the swap after the codec refactor."""
-    if importlib.util.find_spec("skingim.encoder") is None:
-        pytest.skip("no skingim.encoder")
-    enc = importlib.import_module("skingim.encoder")
-    if not hasattr(enc, "original_vertex_map"):
-        pytest.skip("the encoder's map moved")
-    gi, V, F, Vr, Fr, targets, P = horse_map_inputs
-    for t, p in ((targets, P), (None, None)):
-        ref = enc.original_vertex_map(gi, V, F, Vr, Fr, t, p)
-        got = original_vertex_map(gi, V, F, Vr, Fr, t, p, chunk=1000)
-        for a, b in zip(ref, got, strict=True):
-            np.testing.assert_array_equal(a, b)
 
 
 def test_closest_on_triangle_regions():

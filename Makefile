@@ -55,6 +55,7 @@ bench:
 	$(VPY) evaluation/bench_video.py
 	$(VPY) evaluation/bench_draco.py
 	$(VPY) evaluation/bench_decompose.py
+	$(VPY) evaluation/bench_codec.py
 	$(VPY) evaluation/bench_segments.py
 	$(VPY) evaluation/bench_memory.py
 	nice -n 10 $(VPY) evaluation/bench_scale.py

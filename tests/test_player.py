@@ -164,7 +164,7 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
         # the frames differ from each other, so the comparison is not passing on a static mesh
         assert np.abs(ref[0] - ref[FRAMES - 1]).max() > 100 * TOL * diag
         # screenshot of the GPU decode against a rendering of the Python decode (same camera)
-        browser.execute_script("window.skingim.setFrame(5)")
+        browser.execute_script("return window.skingim.setFrame(5)")
         gpu = _snapshot(browser)
         cpu = _snapshot(browser, "return window.skingim.renderReference(arguments[0])",
                         ref[5].ravel().tolist())

@@ -7,7 +7,7 @@ import { fromBytePlanesZigzag, unxz, view } from './bytes.js';
 import { FormatError } from './errors.js';
 
 export const FORMAT = 'skingim.sgim';
-export const FORMAT_VERSION = 2;
+export const FORMAT_VERSION = 3;
 
 /** manifest lookup that names the missing key (decoder._get). */
 export function get(m, ...keys) {

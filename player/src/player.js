@@ -8,13 +8,14 @@
 
 import { xzStats } from './bytes.js';
 import { decodeFaces, decodeVertexMap, dracoStats } from './connectivity.js';
-import { ContainerParser } from './container.js';
+import { ContainerStream, parseSegmentHeader, SEGM_SIZE } from './container.js';
 import { decodeFixes, FORMAT, FORMAT_VERSION, get, gimFaces, readRestPackage } from './decoder.js';
 import { FormatError, UnsupportedError } from './errors.js';
 import { decodeIsm, checkWsm } from './maps.js';
 import { lookAt, multiply, perspective } from './mat4.js';
 import { decodePoses } from './poses.js';
 import { Renderer } from './renderer.js';
+import { Source } from './source.js';
 import { checkCodec, DTVideo } from './video.js';
 
 const $ = (id) => document.getElementById(id);
@@ -61,63 +62,128 @@ class Player {
     $('title').textContent = this.name;
     this.api.state = 'loading';
     this.message(`Loading ${this.name} ...`);
-    const st = this.api.stats;
+    const token = this.token = {};
     try {
-      let stream;
-      if (typeof source === 'string') {
-        const res = await fetch(source);
-        if (!res.ok) throw new FormatError(`${this.name}: the server answered ${res.status} ${res.statusText}`);
-        stream = res.body;
-      } else {
-        stream = source.stream();
+      this.source = new Source(source, this.name);
+      this.cs = new ContainerStream(this.name, this.source.size);
+      this.cs.onRest = () => { this.restPromise = this.decodeRest(); this.restPromise.catch(() => {}); };
+      this.cs.onSegment = (h, members) => this.onSegment(h, members);
+      this.startStream(0);
+      await this.waitFor(() => this.decoded.has(0) || (this.cs.stopped && this.cs.segments.every((s) => !s.verified)));
+      if (token !== this.token) return;
+      if (!this.decoded.has(0)) {
+        throw new FormatError(`${this.name}: truncated file: not one whole segment (${this.cs.tailError})`);
       }
-      this.members = new Map();
-      this.tasks = [];
-      this.parser = new ContainerParser(this.name, (m) => this.onMember(m), (m) => this.onPartial(m));
-      const reader = stream.getReader();
-      for (;;) {
-        const { done, value } = await reader.read();
-        if (done) break;
-        this.parser.push(value);
-        st.bytes = this.parser.len;
-        if (this.error) throw this.error;
-      }
-      this.parser.finish();
-      st.downloadMs = performance.now() - t0;
-      st.videoChunksAtDownloadEnd = this.video ? this.video.submitted : 0;
-      st.restBytes = this.parser.restBytes;
-      await this.restPromise;
-      await Promise.all(this.tasks);
-      if (this.error) throw this.error;
-      if (this.video) await this.video.waitFrame(0);
+      const st = this.api.stats;
       st.readyMs = performance.now() - t0;
+      st.startBytes = this.cs.received;
       st.restPackageMs = this.restMs;
-      st.videoDecodeMs = this.video ? this.video.decodeMs : 0;
-      if (this.video) st.firstVideoFrameAtMs = this.video.firstFrameAt - t0;
       st.xzMs = xzStats.ms;
       st.xzBytesIn = xzStats.bytesIn;
       st.xzBytesOut = xzStats.bytesOut;
       st.dracoMs = dracoStats.ms;
       st.dracoLoadMs = dracoStats.loadMs;
+      st.digests = this.cs.digests;
       this.ready();
     } catch (err) {
-      this.fail(err instanceof FormatError || err instanceof UnsupportedError ? err : err);
+      this.fail(this.wrap(err));
     }
   }
 
+  /** Resolves when cond() holds (re-checked after every stream event); rejects on a load error. */
+  waitFor(cond) {
+    return new Promise((resolve, reject) => {
+      const check = () => {
+        if (this.error) { reject(this.error); return true; }
+        if (cond()) { resolve(); return true; }
+        return false;
+      };
+      if (check()) return;
+      this.waiters.push(check);
+    });
+  }
+
+  wake() {
+    this.waiters = this.waiters.filter((c) => !c());
+  }
+
+  /**
+   * Stream the file from `offset` (0, or a segment header found by hopping) to its end, one request
+   * at a time: a seek aborts the current one and starts another at the segment it needs.
+   */
+  startStream(offset) {
+    if (this.abort) this.abort.abort();
+    const ac = this.abort = new AbortController();
+    const cs = this.cs;
+    const st = this.api.stats;
+    this.streaming = true;
+    const run = async () => {
+      const reader = await this.source.stream(offset, ac.signal);
+      cs.fileSize = this.source.size;
+      cs.begin(offset);
+      for (;;) {
+        const { done, value } = await reader.read();
+        if (ac.signal.aborted) return;
+        if (done) break;
+        await cs.push(value);
+        st.bytes = cs.received;
+        if (cs.restEnd !== null && st.restBytes === undefined) {
+          st.restBytes = cs.restEnd;
+          st.restAtMs = performance.now() - this.t0;
+        }
+        this.wake();
+        if (cs.stopped) { ac.abort(); break; }
+      }
+      if (!cs.stopped) cs.finish();
+      if (ac.signal.aborted && !cs.stopped) return;
+      this.streaming = false;
+      st.downloadMs = performance.now() - this.t0;
+      this.ended();
+      this.wake();
+    };
+    run().catch((err) => {
+      if (ac.signal.aborted && err.name === 'AbortError') return;
+      if (!this.error) this.error = this.wrap(err);
+      this.wake();
+      if (this.api.state === 'ready') this.fail(this.error);
+    });
+  }
+
+  /** The current stream reached the end record or the cut. */
+  ended() {
+    const cs = this.cs;
+    if (cs.complete) {
+      const n = +get(this.manifest, 'segments', 'count');
+      if (cs.segmentCount !== n) this.error = new FormatError(`${this.name}: ${cs.segmentCount} segments, the manifest declares ${n}`);
+      return;
+    }
+    // cut off: the whole segments before the cut play; say what is missing
+    const whole = cs.segments.filter((s) => s.start + SEGM_SIZE + s.body <= (this.source.size ?? Infinity));
+    this.available = whole.length ? whole[whole.length - 1].stop : 0;
+    this.api.stats.truncated = true;
+    this.api.availableFrames = this.available;
+    this.truncation = `${this.name} is cut off: ${cs.tailError}. Frames 0-${this.available - 1} of ${this.k} play; the rest of the file is missing.`;
+    if (this.api.state === 'ready') this.message(this.truncation, 'warn');
+  }
+
   reset() {
+    if (this.abort) this.abort.abort();
+    this.abort = null;
     this.playing = false;
     this.error = null;
     this.restPromise = null;
-    this.video = null;
-    this.poses = null;
-    this.scales = null;
-    this.fixes = null;
+    this.decoded = new Map(); // segment index -> {first, frames, poses, scales, fixes, video}
+    this.pendingSeg = new Map(); // segment index -> promise of its decode
+    this.rawSeg = new Map(); // segment index -> members (kept: a few hundred bytes a frame)
+    this.waiters = [];
+    this.available = null;
+    this.truncation = null;
     this.cpuMs = [];
     Object.assign(xzStats, { ms: 0, calls: 0, bytesIn: 0, bytesOut: 0 });
     this.api.state = 'idle';
     this.api.error = null;
     this.api.stats = {};
+    this.api.availableFrames = null;
     if (!this.renderer) {
       try {
         // ?aa=0 turns multisampling off (software GL rasterizes several times faster without it)
@@ -129,22 +195,18 @@ class Player {
     }
   }
 
-  /** Run an async decoding step; its failure stops the load with its message. */
-  task(promise) {
-    const p = promise.catch((err) => { if (!this.error) this.error = err; });
-    this.tasks.push(p);
-    return p;
-  }
-
   wrap(err) {
     if (err instanceof FormatError && !err.message.startsWith(this.name)) return new FormatError(`${this.name}: ${err.message}`);
-    if (err instanceof UnsupportedError) return new UnsupportedError(`${this.name}: ${err.message}`);
+    if (err instanceof UnsupportedError && !err.message.startsWith(this.name)) return new UnsupportedError(`${this.name}: ${err.message}`);
     return err;
   }
 
   checkManifest(m) {
     if (m.format !== FORMAT) throw new FormatError(`not a skingim animation stream (format ${m.format})`);
-    if (m.format_version !== FORMAT_VERSION) throw new FormatError(`unsupported stream version ${m.format_version} (this player reads ${FORMAT_VERSION})`);
+    if (m.format_version !== FORMAT_VERSION) {
+      const old = m.format_version === 2 ? ' (version 2 streams are not segmented; encode the source again)' : '';
+      throw new FormatError(`unsupported stream version ${m.format_version} (this player reads ${FORMAT_VERSION})${old}`);
+    }
     const sk = get(m, 'skinning');
     if (!['lbs', 'dqs', 'orcs'].includes(sk.method)) throw new FormatError(`unknown skinning method ${sk.method}`);
     if (sk.method === 'orcs' && sk.centers !== 'texture') {
@@ -152,54 +214,21 @@ class Player {
     }
     const conn = m.connectivity || 'gim';
     if (!['gim', 'original'].includes(conn)) throw new FormatError(`unknown connectivity ${conn}`);
+    const F = +get(m, 'segments', 'frames'), n = +get(m, 'segments', 'count'), k = +get(m, 'video', 'frames');
+    if (!(F >= 1) || n !== Math.ceil(k / F)) throw new FormatError(`manifest segments (${n} of ${F} frames) do not cover the ${k} frames`);
     this.useDT = m.dt !== false;
     if (this.useDT) checkCodec(get(m, 'video', 'codec'));
   }
 
-  onMember({ name, data, section }) {
-    try {
-      if (section === 0) {
-        this.manifest = this.parser.manifest;
-        this.checkManifest(this.manifest);
-        if (this.useDT) {
-          const v = get(this.manifest, 'video');
-          this.video = new DTVideo(v.codec, v.shape, +v.frames);
-          this.videoInit = this.task(this.video.init().catch((e) => { throw this.wrap(e); }));
-        }
-        return;
-      }
-      this.members.set(name, data);
-      const m = this.manifest;
-      if (section === 2 && !this.restPromise) this.restPromise = this.task(this.decodeRest());
-      if (name === get(m, 'stream', 'poses', 'member')) {
-        this.task(decodePoses(data, get(m, 'stream', 'poses')).then((p) => { this.poses = p; }).catch((e) => { throw this.wrap(e); }));
-      } else if (this.useDT && name === get(m, 'video', 'member')) {
-        this.task(this.videoInit.then(() => this.video.finish(data)).catch((e) => { throw this.wrap(e); }));
-      } else if (name === get(m, 'stream', 'dt_scales', 'member')) {
-        const k = +get(m, 'video', 'frames');
-        if (data.length !== 12 * k) throw new FormatError(`dt_scales holds ${data.length / 4} values, expected ${3 * k}`);
-        this.scales = new Float32Array(data.buffer.slice(data.byteOffset, data.byteOffset + data.length));
-      } else if (m.stream.dt_fix && name === m.stream.dt_fix.member) {
-        this.task(this.decodeFix(data));
-      }
-    } catch (err) {
-      if (!this.error) this.error = this.wrap(err);
-    }
-  }
-
-  onPartial({ name, data }) {
-    if (!this.useDT || !this.video || name !== this.manifest.video.member) return;
-    if (!this.restPromise) this.restPromise = this.task(this.decodeRest());
-    // feed whole IVF frames as they arrive, once the decoder is configured
-    this.videoInit.then(() => { try { this.video.feed(data.slice()); } catch (e) { if (!this.error) this.error = this.wrap(e); } });
-  }
-
   async decodeRest() {
     const t0 = performance.now();
-    this.api.stats.restStartAtBytes = this.parser.len;
+    this.api.stats.restStartAtBytes = this.cs.received;
     try {
-      const m = this.manifest;
-      const rest = await readRestPackage(this.members, m);
+      const m = this.manifest = this.cs.manifest;
+      this.checkManifest(m);
+      this.k = +m.video.frames;
+      this.segFrames = +m.segments.frames;
+      const rest = await readRestPackage(this.cs.restMembers, m);
       const b = +get(m, 'skeleton', 'bones');
       const idx = decodeIsm(rest.ismPlanes, rest.mapBits);
       for (let i = 0; i < idx.length; i++) if (idx[i] >= b) throw new FormatError('index skinning map refers to a bone beyond the skeleton');
@@ -210,8 +239,8 @@ class Player {
       if (conn === 'original') {
         const o = get(m, 'original');
         const n = +o.vertices;
-        const { faces, order } = await decodeFaces(this.members.get('faces'), String(o.face_encoding), n, +o.faces);
-        const vm = await decodeVertexMap(this.members.get('vertex_map'), n, rest.valid, order);
+        const { faces, order } = await decodeFaces(this.cs.restMembers.get('faces'), String(o.face_encoding), n, +o.faces);
+        const vm = await decodeVertexMap(this.cs.restMembers.get('vertex_map'), n, rest.valid, order);
         mesh = { texels: vm.texels, bary: vm.bary, faces, original: true };
       } else {
         const nv = rest.lin.length;
@@ -226,46 +255,145 @@ class Player {
       this.nOut = mesh.texels.length / 3;
       const fx = m.stream.dt_fix;
       if (fx && !['texel', 'vertex'].includes(fx.domain || 'texel')) throw new FormatError(`unknown correction domain ${fx.domain}`);
+      if (fx && !['none', 'previous-frame'].includes(fx.prediction || 'none')) throw new FormatError(`unknown correction prediction ${fx.prediction}`);
+      const v = this.useDT ? new DTVideo(m.video.codec, m.video.shape, 0) : null;
       const ts = performance.now();
-      this.setupDone = () => { this.api.stats.gpuSetupMs = performance.now() - ts; };
       this.renderer.setup(rest, mesh, {
         method: m.skinning.method, bones: b,
-        video: this.video ? { pw: this.video.pw, ph: this.video.ph, maxValue: this.video.maxValue } : null,
+        video: v ? { pw: v.pw, ph: v.ph, maxValue: v.maxValue } : null,
         fix: fx ? { domain: fx.domain || 'texel' } : null,
       });
-      this.setupDone();
+      this.api.stats.gpuSetupMs = performance.now() - ts;
       this.restMs = performance.now() - t0;
       this.api.stats.restReadyAtMs = performance.now() - this.t0;
-      this.api.stats.restReadyAtBytes = this.parser.len;
+      this.api.stats.restReadyAtBytes = this.cs.received;
     } catch (err) {
-      throw this.wrap(err);
+      const e = this.wrap(err);
+      if (!this.error) this.error = e;
+      this.wake();
+      throw e;
     }
   }
 
-  async decodeFix(data) {
+  /** A segment arrived and verified: keep its bytes; decode it if nothing is decoded ahead of it. */
+  async onSegment(h, members) {
+    this.rawSeg.set(h.index, members);
     try {
       await this.restPromise;
-      const fx = this.manifest.stream.dt_fix;
-      const domain = fx.domain || 'texel';
-      const pred = fx.prediction || 'none';
-      if (!['none', 'previous-frame'].includes(pred)) throw new FormatError(`unknown correction prediction ${pred}`);
-      const k = +this.manifest.video.frames;
-      const bound = domain === 'vertex' ? this.nOut : this.rest.lin.length;
-      const frames = await decodeFixes(data, k, bound, +fx.step, pred === 'previous-frame');
-      if (domain === 'texel') for (const f of frames) for (let i = 0; i < f.ids.length; i++) f.ids[i] = this.rest.lin[f.ids[i]];
-      this.fixes = frames;
-    } catch (err) {
-      throw this.wrap(err);
+    } catch {
+      return;
     }
+    // decode what the playback needs next (segment 0 first, then the one after the shown frame)
+    const want = this.api.state === 'ready' ? this.segOf(this.frame) : 0;
+    if (h.index === want || h.index === want + 1 || this.pendingSeg.size === 0) {
+      this.segment(h.index).catch((e) => {
+        if (this.api.state === 'ready' || this.error) return; // a later seek shows it
+        this.error = this.wrap(e);
+        this.wake();
+      });
+    }
+    this.wake();
+  }
+
+  segOf(f) {
+    return Math.floor(f / this.segFrames);
+  }
+
+  /**
+   * Decoded segment i (skingim/codec/decoder.py _SegmentData plus its video): from the bytes kept,
+   * or fetched first (hopping over the segment headers by range requests, then streaming from it).
+   * At most a few decoded segments are kept (their DT frames are the large part).
+   */
+  segment(i) {
+    if (this.decoded.has(i)) return Promise.resolve(this.decoded.get(i));
+    if (this.pendingSeg.has(i)) return this.pendingSeg.get(i);
+    const p = (async () => {
+      if (!this.rawSeg.has(i)) await this.fetchSegment(i);
+      const d = await this.decodeSegment(i, this.rawSeg.get(i));
+      this.decoded.set(i, d);
+      const keep = new Set([i, i + 1, this.segOf(this.frame || 0), this.segOf(this.frame || 0) + 1, 0]);
+      for (const j of [...this.decoded.keys()]) if (this.decoded.size > 6 && !keep.has(j)) this.decoded.delete(j);
+      this.wake();
+      return d;
+    })();
+    this.pendingSeg.set(i, p);
+    p.finally(() => this.pendingSeg.delete(i)).catch(() => {});
+    return p;
+  }
+
+  /** Make segment i's bytes arrive: wait for the running stream, or restart it at segment i. */
+  async fetchSegment(i) {
+    const cs = this.cs;
+    const cutMsg = () => new FormatError(`${this.name}: frame ${i * this.segFrames} is not in the file's whole segments (${cs.tailError})`);
+    if (this.available !== null && i * this.segFrames >= this.available) throw cutMsg();
+    const ahead = () => cs.segments.filter((s) => s.start < cs.pos).length; // segments the stream has passed
+    const near = this.streaming && i >= ahead() && i <= ahead() + 1;
+    if (!near) {
+      // hop from header to header (64 bytes each) up to segment i, then stream from it
+      while (cs.segments.length <= i) {
+        const last = cs.segments[cs.segments.length - 1];
+        const at = last ? last.start + SEGM_SIZE + last.body : cs.restEnd;
+        const h = parseSegmentHeader(await this.source.read(at, at + SEGM_SIZE), at, cs.segments.length, last ? last.stop : 0);
+        this.api.stats.headerHops = (this.api.stats.headerHops || 0) + 1;
+        if (h.error || h.end) {
+          cs.tailError = h.error || 'the end record comes first';
+          throw cutMsg();
+        }
+        cs.segments[h.index] = h;
+      }
+      if (!this.rawSeg.has(i)) this.startStream(cs.segments[i].start);
+    }
+    await this.waitFor(() => this.rawSeg.has(i) || (!this.streaming && !this.rawSeg.has(i) && cs.stopped));
+    if (!this.rawSeg.has(i)) throw cutMsg();
+  }
+
+  async decodeSegment(i, members) {
+    const m = this.manifest;
+    const sm = (n) => {
+      const d = members.get(`s${i}/${n}`);
+      if (!d) throw new FormatError(`segment ${i} lacks member s${i}/${n}`);
+      return d;
+    };
+    const want = get(m, 'segments', 'members').map((n) => `s${i}/${n}`);
+    if (want.join() !== [...members.keys()].join()) throw new FormatError(`segment ${i} holds members ${[...members.keys()]}, expected ${want}`);
+    let head;
+    try {
+      head = JSON.parse(new TextDecoder('utf-8', { fatal: true }).decode(sm('header')));
+    } catch (exc) {
+      throw new FormatError(`segment ${i} header is not JSON (${exc.message})`);
+    }
+    const first = i * this.segFrames, frames = Math.min(this.segFrames, this.k - first);
+    if (!head || head.first !== first || head.frames !== frames) throw new FormatError(`segment ${i} header does not match frames ${first}:${first + frames}`);
+    const ph = head.poses || {};
+    if (ph.frames !== frames || ph.bones !== this.bones) throw new FormatError(`segment ${i} poses are ${ph.frames} frames of ${ph.bones} bones, expected ${frames} of ${this.bones}`);
+    const poses = await decodePoses(sm(get(m, 'stream', 'poses', 'member')), ph);
+    const sc = sm(get(m, 'stream', 'dt_scales', 'member'));
+    if (sc.length !== 12 * frames) throw new FormatError(`dt_scales holds ${sc.length} bytes, expected ${12 * frames}`);
+    const scales = new Float32Array(sc.buffer.slice(sc.byteOffset, sc.byteOffset + sc.length));
+    let fixes = null;
+    const fx = m.stream.dt_fix;
+    if (fx) {
+      const domain = fx.domain || 'texel';
+      const bound = domain === 'vertex' ? this.nOut : this.rest.lin.length;
+      fixes = await decodeFixes(sm(fx.member), frames, bound, +fx.step, (fx.prediction || 'none') === 'previous-frame');
+      if (domain === 'texel') for (const f of fixes) for (let j = 0; j < f.ids.length; j++) f.ids[j] = this.rest.lin[f.ids[j]];
+    }
+    let video = null;
+    if (this.useDT) {
+      const t0 = performance.now();
+      video = new DTVideo(m.video.codec, m.video.shape, frames);
+      await video.init();
+      await video.finish(sm(m.video.member));
+      video.close();
+      this.api.stats.videoDecodeMs = (this.api.stats.videoDecodeMs || 0) + performance.now() - t0;
+    }
+    return { first, frames, poses, scales, fixes, video };
   }
 
   ready() {
     const m = this.manifest;
-    this.k = +m.video.frames;
-    if (!this.poses || this.poses.k !== this.k || this.poses.b !== this.bones) {
-      throw new FormatError(`${this.name}: poses do not match the ${this.k} frames and ${this.bones} bones of the stream`);
-    }
-    if (!this.scales) throw new FormatError(`${this.name}: member dt_scales is missing`);
+    const d0 = this.decoded.get(0);
+    if (d0.poses.b !== this.bones) throw new FormatError(`${this.name}: poses do not match the ${this.bones} bones of the skeleton`);
     this.fps = +(m.video.fps || 30);
     const o = this.rest.offset, s = this.rest.size;
     this.center = [0, 1, 2].map((a) => o[a] + s[a] / 2);
@@ -279,14 +407,15 @@ class Player {
       frames: this.k, fps_file: this.fps, vertices: this.nOut, triangles: this.mesh.faces.length / 3,
       connectivity: m.connectivity || 'gim', skinning: m.skinning.method, dt: this.useDT,
       codec: this.useDT ? m.video.codec : null, webgl: this.renderer.gl.getParameter(this.renderer.gl.VERSION),
+      segments: +m.segments.count, segmentFrames: this.segFrames,
     });
     this.api.state = 'ready';
-    this.message('');
+    this.message(this.truncation || '', this.truncation ? 'warn' : 'info');
     this.showFrame(0);
     const params = new URLSearchParams(location.search);
     if (params.get('autoplay') !== '0') this.play(true);
     this.api.readback = (f) => this.readback(f);
-    this.api.setFrame = (f) => this.showFrame(f);
+    this.api.setFrame = (f) => this.seek(f);
     this.api.bench = (n) => this.bench(n);
     this.api.pause = () => this.play(false);
     this.api.renderReference = (positions) => {
@@ -313,13 +442,37 @@ class Player {
     return { mvp: multiply(P, lookAt(eye, this.center, [0, 1, 0])), eye };
   }
 
-  /** Upload frame f's stream data (pose, DT frame, corrections). */
+  /** Upload frame f's stream data (pose, DT frame, corrections); its segment must be decoded. */
   upload(f) {
+    const d = this.decoded.get(this.segOf(f));
     const b = this.bones;
-    const pose = this.poses.data.subarray(16 * b * f, 16 * b * (f + 1));
-    const dt = this.video ? this.video.frames[f] : null;
-    const fix = this.fixes ? this.fixes[f] : null;
-    this.renderer.uploadFrame(pose, dt, this.scales.subarray(3 * f, 3 * f + 3), fix);
+    const j = f - d.first;
+    const pose = d.poses.data.subarray(16 * b * j, 16 * b * (j + 1));
+    const dt = d.video ? d.video.frames[j] : null;
+    const fix = d.fixes ? d.fixes[j] : null;
+    this.renderer.uploadFrame(pose, dt, d.scales.subarray(3 * j, 3 * j + 3), fix);
+  }
+
+  /** Frames that can be shown: all, or those of the whole segments of a cut-off file. */
+  playable() {
+    return this.available === null ? this.k : this.available;
+  }
+
+  /** Show frame f once its segment is decoded (fetching it by range request if needed). */
+  async seek(f) {
+    f = Math.max(0, Math.min(this.k - 1, f | 0));
+    if (!this.decoded.has(this.segOf(f))) {
+      this.message(`Loading frames of segment ${this.segOf(f)} ...`);
+      try {
+        await this.segment(this.segOf(f));
+      } catch (err) {
+        this.message(this.wrap(err).message, 'warn');
+        return false;
+      }
+      this.message(this.truncation || '', this.truncation ? 'warn' : 'info');
+    }
+    this.showFrame(f);
+    return true;
   }
 
   showFrame(f) {
@@ -336,6 +489,9 @@ class Player {
     this.api.stats.cpuFrameMsMedian = sorted[sorted.length >> 1];
     this.api.stats.cpuFrameMsMean = this.cpuMs.reduce((a, b) => a + b, 0) / this.cpuMs.length;
     this.api.frame = f;
+    // prefetch: decode the next segment while this one plays
+    const nxt = this.segOf(f) + 1;
+    if (nxt * this.segFrames < this.playable() && !this.decoded.has(nxt) && this.rawSeg.has(nxt)) this.segment(nxt).catch(() => {});
   }
 
   redraw() {
@@ -349,17 +505,24 @@ class Player {
     this.playing = on;
     $('play').textContent = on ? 'Pause' : 'Play';
     if (!on) return;
-    const start = performance.now() - (this.frame / this.fps) * 1000;
+    let start = performance.now() - (this.frame / this.fps) * 1000;
     const tick = () => {
       if (!this.playing) return;
-      const f = Math.floor(((performance.now() - start) / 1000) * this.fps) % this.k;
-      if (f !== this.frame) this.showFrame(f);
+      const f = Math.floor(((performance.now() - start) / 1000) * this.fps) % this.playable();
+      if (f !== this.frame) {
+        if (this.decoded.has(this.segOf(f))) this.showFrame(f);
+        else { // buffering: hold the frame until its segment is decoded
+          this.segment(this.segOf(f)).catch(() => {});
+          start = performance.now() - (this.frame / this.fps) * 1000;
+        }
+      }
       requestAnimationFrame(tick);
     };
     requestAnimationFrame(tick);
   }
 
-  readback(f) {
+  async readback(f) {
+    await this.segment(this.segOf(f));
     this.upload(f);
     const out = this.renderer.readback();
     this.upload(this.frame);
@@ -369,7 +532,7 @@ class Player {
   /**
    * Measure: n frames, each uploaded and drawn, then waited for (a 1-pixel readPixels forces the
    * GPU to finish), so fps is what the GPU (here software GL) sustains; cpu is the JS time of
-   * upload + draw calls alone.
+   * upload + draw calls alone. The frames of the decoded segments are cycled.
    */
   bench(n = 120) {
     const gl = this.renderer.gl;
@@ -377,9 +540,11 @@ class Player {
     const cpu = [];
     const was = this.playing;
     this.playing = false;
+    const frames = [];
+    for (const d of this.decoded.values()) for (let j = 0; j < d.frames; j++) frames.push(d.first + j);
     const t0 = performance.now();
     for (let i = 0; i < n; i++) {
-      const f = i % this.k;
+      const f = frames[i % frames.length];
       const c0 = performance.now();
       this.upload(f);
       this.redraw();
@@ -388,6 +553,7 @@ class Player {
     }
     const ms = performance.now() - t0;
     cpu.sort((a, b) => a - b);
+    this.upload(this.frame);
     this.playing = was;
     if (was) this.play(true);
     return { frames: n, fps: (1000 * n) / ms, cpuMsMedian: cpu[n >> 1], cpuMsMean: cpu.reduce((a, b) => a + b, 0) / n };
@@ -398,7 +564,7 @@ class Player {
 
   bindUI() {
     $('play').onclick = () => this.play(!this.playing);
-    $('frame').oninput = (e) => { this.play(false); this.showFrame(+e.target.value); };
+    $('frame').oninput = (e) => { this.play(false); this.seek(+e.target.value); };
     $('wire').onchange = (e) => { this.renderer.wire = e.target.checked; if (this.api.state === 'ready') this.redraw(); };
     $('fileInput').onchange = (e) => { if (e.target.files[0]) this.open(e.target.files[0]); };
     const c = this.canvas;

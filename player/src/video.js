@@ -157,6 +157,12 @@ export class DTVideo {
     if (this.nReady < this.k) throw new FormatError(`DT video holds ${this.nReady} frames, expected ${this.k}`);
   }
 
+  /** Free the WebCodecs decoder (the frames copied out stay). */
+  close() {
+    if (this.decoder && this.decoder.state !== 'closed') this.decoder.close();
+    this.decoder = null;
+  }
+
   /** Resolves when frame f is decoded. */
   waitFrame(f) {
     return new Promise((resolve, reject) => {

@@ -54,6 +54,9 @@ CASES = {
                                            "--bones", "16"]),
     "cow_original_dqs_dt": ("elastic_cow", ["--connectivity", "original", "--skinning", "dqs", "--dt", "on",
                                             "--bones", "16"]),
+    # 3 frames a segment: 4 segments, each with its own poses, video key frame and corrections
+    "horse_segments": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
+                                        "--bones", "16", "--segment-seconds", "0.1"]),
 }
 
 
@@ -236,28 +239,75 @@ def test_open_a_local_file(browser, encoded):
 
 
 @needs_browser
-def test_starts_decoding_while_the_file_streams(browser, encoded):
-    """Over a slow link (8 kB/s) the rest package is decoded and the DT video fed to WebCodecs
-    before the last byte has arrived, and the page still decodes exactly."""
+def test_starts_after_the_first_segment_and_seeks_by_range(browser, encoded):
+    """Over a slow link (8 kB/s) the page is ready once the rest package and segment 0 have arrived;
+    a seek to the last segment hops over the segment headers and fetches it by range request, and
+    the page still decodes exactly."""
+    from skingim.container import ContainerReader
     from skingim.decoder import Decoder
 
-    path = encoded["horse_gim_orcs_dt"]
+    path = encoded["horse_segments"]
     size = path.stat().st_size
+    with ContainerReader(path) as r:
+        segs = r.segments
+        assert len(segs) == 4
+        seg0_end = segs[0].start + segs[0].size
+    t0 = time.time()
     api = _open(browser, path, timeout=120, rate=8000.0)
     try:
         assert api["state"] == "ready", api
         st = api["stats"]
         sys.stderr.write("player streaming: " + json.dumps({k: st.get(k) for k in (
-            "bytes", "restBytes", "restStartAtBytes", "restReadyAtBytes", "restReadyAtMs", "downloadMs",
-            "firstVideoFrameAtMs", "videoChunksAtDownloadEnd", "readyMs")}) + "\n")
-        assert st["bytes"] == size
-        assert st["restStartAtBytes"] < size and st["videoChunksAtDownloadEnd"] >= 1
-        assert st["downloadMs"] > 0.8 * size / 8.0  # the link was slow
+            "restBytes", "restReadyAtMs", "startBytes", "readyMs", "digests")}) + f", file {size} bytes, "
+            f"segment 0 ends at byte {seg0_end}\n")
+        assert st["digests"] is True  # SHA-256 checked through SubtleCrypto
+        assert st["restBytes"] < st["startBytes"] < size
+        assert st["startBytes"] <= seg0_end + 8192  # a few chunks of slack in the pipe
+        assert time.time() - t0 < 0.95 * size / 8000.0 + 10  # did not wait for the whole file
+        assert browser.execute_script("return window.skingim.setFrame(11)") is True
+        after = browser.execute_script("return window.skingim.stats")
+        assert after["headerHops"] >= 1 and after["rangeRequests"] >= 2, after
         with Decoder(path) as d:
-            P = next(d.frames(FRAMES - 1))
-        js = browser.execute_script(f"return window.skingim.readback({FRAMES - 1})")
-        js = np.asarray(js).reshape(-1, 3)
+            ref = list(d.frames())
+        for f in (1, 4, FRAMES - 1):
+            js = np.asarray(browser.execute_script(f"return window.skingim.readback({f})")).reshape(-1, 3)
+            P = ref[f]
+            assert np.abs(js - P).max() <= TOL * np.linalg.norm(P.max(0) - P.min(0)), f
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_cut_off_file_plays_its_whole_segments(browser, encoded, tmp_path):
+    """A file cut inside segment 2 plays segments 0 and 1 (as the Python decoder does) and says the
+    rest is missing; a seek past the cut says so too."""
+    from skingim.container import ContainerReader
+    from skingim.decoder import Decoder
+
+    src = encoded["horse_segments"]
+    with ContainerReader(src) as r:
+        cut = r.segments[2].start + 100
+        avail = r.segments[1].stop
+    bad = tmp_path / "cut.sgim"
+    bad.write_bytes(src.read_bytes()[:cut])
+    api = _open(browser, bad)
+    try:
+        assert api["state"] == "ready", api
+        t0 = time.time()
+        avail_js = "return window.skingim.availableFrames"
+        while browser.execute_script(avail_js) is None and time.time() - t0 < 30:
+            time.sleep(0.1)
+        assert browser.execute_script("return window.skingim.availableFrames") == avail
+        msg = browser.execute_script("return document.getElementById('message').textContent")
+        assert "cut off" in msg and "missing" in msg and "segment 2" in msg and bad.name in msg, msg
+        with Decoder(bad) as d:
+            assert d.available_frames == avail
+            P = list(d.frames(0, avail))[avail - 1]
+        js = np.asarray(browser.execute_script(f"return window.skingim.readback({avail - 1})")).reshape(-1, 3)
         assert np.abs(js - P).max() <= TOL * np.linalg.norm(P.max(0) - P.min(0))
+        assert browser.execute_script("return window.skingim.setFrame(10)") is False
+        msg = browser.execute_script("return document.getElementById('message').textContent")
+        assert "not in the file" in msg, msg
     finally:
         _close(browser)
 

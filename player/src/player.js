@@ -1,7 +1,10 @@
 // The player: streams one .sgim (URL or dropped file) through the container parser, decodes the
-// rest package while the stream arrives, starts the DT video decoder on the first video bytes, and
-// plays once everything frame 0 needs has arrived. Per frame the CPU only uploads the pose, the DT
-// frame and the correction set (Renderer.uploadFrame); the vertex shader does Algorithm 1.
+// rest package as soon as it has arrived and verified, then each segment (poses, DT scales,
+// corrections, its own DT video) as it arrives, and plays once segment 0 is decoded. A seek to a
+// segment not yet received fetches it by HTTP range request (`fetchSegment`); a file cut off inside
+// its segments plays its whole segments and says the rest is missing. Per frame the CPU only uploads
+// the pose, the DT frame and the correction set (Renderer.uploadFrame); the vertex shader does
+// Algorithm 1.
 //
 // For tests and measurements the page exposes `window.skingim` (state, error, stats, and
 // `readback(frame)`: the positions the vertex shader computed for that frame).
@@ -121,6 +124,7 @@ class Player {
       const reader = await this.source.stream(offset, ac.signal);
       cs.fileSize = this.source.size;
       cs.begin(offset);
+      st.rangeRequests = this.source.requests;
       for (;;) {
         const { done, value } = await reader.read();
         if (ac.signal.aborted) return;
@@ -335,6 +339,7 @@ class Player {
         const at = last ? last.start + SEGM_SIZE + last.body : cs.restEnd;
         const h = parseSegmentHeader(await this.source.read(at, at + SEGM_SIZE), at, cs.segments.length, last ? last.stop : 0);
         this.api.stats.headerHops = (this.api.stats.headerHops || 0) + 1;
+        this.api.stats.rangeRequests = this.source.requests;
         if (h.error || h.end) {
           cs.tailError = h.error || 'the end record comes first';
           throw cutMsg();

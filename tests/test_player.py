@@ -266,6 +266,8 @@ def test_starts_after_the_first_segment_and_seeks_by_range(browser, encoded):
         assert time.time() - t0 < 0.95 * size / 8000.0 + 10  # did not wait for the whole file
         assert browser.execute_script("return window.skingim.setFrame(11)") is True
         after = browser.execute_script("return window.skingim.stats")
+        sys.stderr.write(f"player seek: {after['headerHops']} header hops, {after['rangeRequests']} range "
+                         "requests\n")
         assert after["headerHops"] >= 1 and after["rangeRequests"] >= 2, after
         with Decoder(path) as d:
             ref = list(d.frames())

@@ -127,6 +127,7 @@ export class ContainerStream {
 
   /** Restart at file offset `offset` (0, or a known segment header's start). */
   begin(offset) {
+    this.gen = (this.gen || 0) + 1; // a push of the previous stream still awaiting a digest drops out
     this.base = this.pos = offset;
     this.len = 0;
     this.stopped = false;
@@ -240,7 +241,8 @@ export class ContainerStream {
   }
 
   async parseSegments() {
-    while (!this.stopped && this.len - (this.pos - this.base) >= 4) {
+    const gen = this.gen;
+    while (gen === this.gen && !this.stopped && this.len - (this.pos - this.base) >= 4) {
       const off = this.pos - this.base;
       const b = this.buf.subarray(off, this.len);
       const index = this.segments.filter((s) => s.start < this.pos).length;
@@ -263,6 +265,7 @@ export class ContainerStream {
       if (!known) this.segments[index] = h;
       if (b.length < SEGM_SIZE + h.body) return;
       const members = await this.verifySegment(h, b.subarray(SEGM_SIZE, SEGM_SIZE + h.body));
+      if (gen !== this.gen) return; // restarted elsewhere meanwhile (a seek)
       this.pos += SEGM_SIZE + h.body;
       this.compact();
       if (this.onSegment) await this.onSegment(this.segments[index], members);

@@ -51,7 +51,7 @@ def test_metric_regression(name, datasets):
 
 def test_quantized_residual_bound_and_rate_interpolation(datasets):
     """The residual baseline reconstructs within sqrt(3)/2 of its grid step (real frames, smooth
-    synthetic skinning error), and the summary's rate interpolation is exact on a log-linear curve."""
+    synthetic skinning error), and the summary's rate interpolation is exact on a log-log segment."""
     import numpy as np
     from skingim.io import load_animation
 
@@ -67,10 +67,11 @@ def test_quantized_residual_bound_and_rate_interpolation(datasets):
         err = np.linalg.norm(r["decoded"] - P, axis=-1).max()
         assert err <= np.sqrt(3) / 2 * r["step"] * (1 + 1e-9)
         assert err >= 0.25 * r["step"]  # the grid is really that coarse
-    # error halves per bpvf step: 0.05 is reached exactly at bpvf 2 + log2(0.2 / 0.05) = 4
+    # log rate is interpolated linearly in log error: 0.05 lies halfway (in log error) between the
+    # points (3, 0.1) and (5, 0.025), so the rate is their geometric mean sqrt(15)
     pts = [{"bpvf": b, "e": 0.2 * 2.0 ** -(b - 2)} for b in (1, 2, 3, 5, 6)]
     v, exact = rate_at(pts, "e", 0.05)
     assert exact
-    np.testing.assert_allclose(v, 4.0, rtol=1e-12)
+    np.testing.assert_allclose(v, np.sqrt(15.0), rtol=1e-12)
     assert rate_at(pts, "e", 1e-4) is None
     assert rate_at(pts, "e", 1.0) == (1, False)

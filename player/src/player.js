@@ -369,7 +369,11 @@ class Player {
     }
     const first = i * this.segFrames, frames = Math.min(this.segFrames, this.k - first);
     if (!head || head.first !== first || head.frames !== frames) throw new FormatError(`segment ${i} header does not match frames ${first}:${first + frames}`);
-    const ph = head.poses || {};
+    // the segment's own pose fields, then those common to every segment (the manifest's win, as in
+    // skingim.codec.decoder: mode, bits, bones, centers)
+    const common = { ...get(m, 'stream', 'poses') };
+    delete common.member;
+    const ph = { ...(head.poses || {}), ...common };
     if (ph.frames !== frames || ph.bones !== this.bones) throw new FormatError(`segment ${i} poses are ${ph.frames} frames of ${ph.bones} bones, expected ${frames} of ${this.bones}`);
     const poses = await decodePoses(sm(get(m, 'stream', 'poses', 'member')), ph);
     const sc = sm(get(m, 'stream', 'dt_scales', 'member'));

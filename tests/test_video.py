@@ -1,6 +1,7 @@
 """DT video backends: round trip within measured bounds, lossless exactness, odd sizes, streaming,
 fill_invalid, bad parameters and malformed streams."""
 
+import os
 import types
 
 import numpy as np
@@ -35,6 +36,21 @@ def smooth_frames(k=K, h=H, w=W):
 def test_expected_backends_present():
     # This machine's PyAV build must offer all backends (the bench table depends on them).
     assert set(AVAILABLE) == set(CODECS)
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="no POSIX scheduling API")
+@pytest.mark.parametrize("codec", [c for c in CODECS if c in AVAILABLE])
+def test_encoding_leaves_every_thread_time_shared(codec):
+    # libsvtav1 run by root moves its threads and the caller's to SCHED_FIFO 99, which every later
+    # child process inherits; the encoder must hand them back (a CI run once starved on this).
+    threads = lambda: {os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}  # noqa: E731
+    before = threads()
+    assume_shared = before <= {os.SCHED_OTHER, getattr(os, "SCHED_BATCH", -1), getattr(os, "SCHED_IDLE", -1)}
+    if not assume_shared:
+        pytest.skip("the test process itself runs real-time")
+    encode_video(smooth_frames(), codec)
+    assert threads() <= before
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
 @pytest.mark.parametrize("codec", [c for c in LOSSY_BOUND if c in AVAILABLE])

@@ -355,8 +355,50 @@ def _pyav_setup(spec: CodecSpec, quality: int, lossless: bool) -> tuple[str, int
     return pix_fmt, bits, opts
 
 
+_REALTIME = tuple(getattr(os, n) for n in ("SCHED_FIFO", "SCHED_RR") if hasattr(os, n))
+
+
+def _scheduling_policy() -> int | None:
+    try:
+        return os.sched_getscheduler(0)
+    except (AttributeError, OSError):
+        return None
+
+
+def _drop_realtime_threads(policy: int | None) -> None:
+    """Put this process's threads back under the time-sharing scheduler.
+
+    libsvtav1, run by root, creates its worker threads under SCHED_FIFO priority 99 and moves the
+    calling thread there too; every process started afterwards inherits it. Real-time threads are not
+    time-sliced, so a busy one (a browser's renderer, a BLAS spin loop) then starves the others on a
+    small machine. Unless the caller itself ran real-time (`policy`), every real-time thread of this
+    process is returned to SCHED_OTHER.
+    """
+    if policy is None or policy in _REALTIME:
+        return
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) in _REALTIME:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass  # the thread ended meanwhile
+
+
 def _encode_pyav(it: Iterator, spec: CodecSpec, quality: int, fps: float, lossless: bool,
                  buf: BinaryIO) -> BinaryIO:
+    policy = _scheduling_policy()
+    try:
+        return _encode_pyav_frames(it, spec, quality, fps, lossless, buf, policy)
+    finally:
+        _drop_realtime_threads(policy)
+
+
+def _encode_pyav_frames(it: Iterator, spec: CodecSpec, quality: int, fps: float, lossless: bool,
+                        buf: BinaryIO, policy: int | None) -> BinaryIO:
     from fractions import Fraction
 
     import av
@@ -395,6 +437,8 @@ def _encode_pyav(it: Iterator, spec: CodecSpec, quality: int, fps: float, lossle
             vf.pts = k
             for pkt in st.encode(vf):
                 container.mux(pkt)
+            if k == 0:
+                _drop_realtime_threads(policy)  # the encoder's threads exist after its first frame
             k += 1
             try:
                 f = _check_frame(next(it), k, shape)

@@ -51,7 +51,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 CACHE = RESULTS / "cache"
-EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 1}  # bump on a change here
+EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2}  # bump on a change here
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
@@ -74,9 +74,9 @@ SMA_BONES = (48,)  # 16 and 32 bones were further from every bound (results/ of 
 RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
 # PCA baseline grid (evaluation/baselines/pca.py): both layouts, rigid alignment; the points of the
 # grid on its lower (rate, max vertex error) envelope get the Hausdorff measurement, at most PCA_POINTS
-PCA_COMPONENTS = (16, 32, 64)
-PCA_BITS = (10, 12)
-PCA_POINTS = 5  # coarse: the run had to fit a loaded shared machine; bump EVAL_VERSION["pca"] on a change
+PCA_COMPONENTS = (8, 12, 16, 24, 32, 48, 64, 96)
+PCA_BITS = (8, 9, 10, 11, 12, 13, 14)
+PCA_POINTS = 8  # envelope points measured with the Hausdorff distance; bump EVAL_VERSION["pca"] on a change
 FIG5 = {"dataset": "horse_gallop", "width": 128}
 FIG4 = {"dataset": "horse_gallop", "frame": 10, "widths": (64, 128, 256)}
 

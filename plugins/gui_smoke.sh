@@ -10,10 +10,11 @@
 #   6. bad input, in a second MeshLab: a frame with one vertex less among the layers (encode), and a
 #      text file named .sgim (decode); each must end in MeshLab's "Filter Failure" box with the one
 #      sentence skingim gives, and MeshLab must keep running.
-# Each step checks MeshLab's log file: "Applied filter" and the filter's numbers (bpvf, errors), the
-# decoded layers' vertex count (the input's), the failures' sentences. Screenshots of every dialog
-# and result go to docs/gui_<flavour>_<step>.png (and docs/gui_menu.png) when a flavour passes; a
-# failing run keeps its work folder (screenshots, gui_failure.png, logs) and says where.
+# MeshLab's window title must name the flavour (2025.07 or 2025.07d). Each step checks MeshLab's log
+# file: "Applied filter" and the filter's numbers (bpvf, errors), the decoded layers' vertex count
+# (the input's), the failures' sentences; never the .sgim file's members or size. Screenshots of
+# every dialog and result go to docs/gui_<flavour>_<step>.png (and docs/gui_menu.png) when a flavour
+# passes; a failing run keeps its work folder (screenshots, gui_failure.png, logs) and says where.
 #
 #   plugins/gui_smoke.sh            # both flavours; SKINGIM_SMOKE_FLAVOURS="float" for one,
 #                                   # SKINGIM_SMOKE_PARTS="bad" for only the bad-input part
@@ -154,6 +155,9 @@ start_meshlab() {
   WIN=0
   main_window() { WIN="$(window '^MeshLab [0-9]')"; [ -n "$WIN" ]; }
   wait_for 120 main_window || { cat "$WORK/$FLAVOUR/meshlab.out" >&2; fail "MeshLab's window did not appear"; }
+  # the flavour really running: its title is "MeshLab 2025.07" (float) or "MeshLab 2025.07d" (double)
+  local title; title="$(xdotool getwindowname "$WIN")"
+  case "$title" in "MeshLab $VERSION" | "MeshLab $VERSION "*) ;; *) fail "MeshLab's window is '$title', not MeshLab $VERSION";; esac
   # MeshLab opens the files of its command line one by one, each ending in "All files opened"
   NFILES=$#
   wait_for 300 eval '[ "$(count "All files opened")" -ge "$NFILES" ]' || fail "the $NFILES layers were not loaded"
@@ -315,9 +319,10 @@ lastTimeMeshLabVersionCheckedOnStart=$(LC_ALL=C date +"%a %b %-d %Y")
 CONF
   done
   rm -f "$WORK/data/"*.sgim.tmp "$WORK/data/horse.sgim" "$WORK/data/bad.sgim"
-  echo "gui-smoke: MeshLab 2025.07 ($FLAVOUR) with $(basename "$PLUGIN")" >&2
+  VERSION=2025.07; [ "$FLAVOUR" = float ] || VERSION=2025.07d
+  echo "gui-smoke: MeshLab $VERSION ($FLAVOUR) with $(basename "$PLUGIN")" >&2
   STATUS=0
-  env WORK="$WORK" DIST="$DIST" FLAVOUR="$FLAVOUR" VENV="$ROOT/.venv" FRAMES="$FRAMES" NV="$NV" \
+  env WORK="$WORK" DIST="$DIST" FLAVOUR="$FLAVOUR" VERSION="$VERSION" VENV="$ROOT/.venv" FRAMES="$FRAMES" NV="$NV" \
     PY="$PY" HERE="$HERE" PARTS="${SKINGIM_SMOKE_PARTS:-workflow bad}" \
     HOME="$H" XDG_CONFIG_HOME="$WORK/$FLAVOUR/config" QT_QPA_PLATFORM=xcb LIBGL_ALWAYS_SOFTWARE=1 \
     "${UNSHARE[@]}" xvfb-run -a -s "-screen 0 1280x1024x24" "$WORK/session.sh" || STATUS=$?

@@ -23,7 +23,7 @@ _spec = importlib.util.spec_from_file_location("make_golden", GOLDEN / "make_gol
 make_golden = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(make_golden)
 
-FAST = {"elastic_cow_30_gim"}
+FAST = {"elastic_cow_30_gim", "elastic_cow_30_original_gim"}
 CASES = [pytest.param(name, marks=() if name in FAST else pytest.mark.slow) for name in make_golden.CASES]
 
 

@@ -98,6 +98,42 @@ def _int(m: dict, path: str, lo: int, hi: int, what: str | None = None) -> int:
     return cur
 
 
+def _pose_header(m: dict, s: dict) -> None:
+    """The manifest's common pose fields, checked (s gains pose_bits)."""
+    poses = m.get("stream", {}).get("poses", {})
+    if not isinstance(poses, dict):
+        raise FormatError("manifest stream.poses is not an object")
+    if "bits" in poses:
+        s["pose_bits"] = _int(m, "stream.poses.bits", 1, 16)
+    if "order" in poses:
+        _int(m, "stream.poses.order", 1, 2)
+    method = poses.get("compression", "lzma")  # per segment (its header); checked when present
+    if poses.get("mode") not in ("quat16", "affine32") or method not in ("lzma", "zlib"):
+        raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
+                          f"{poses.get('compression')!r}")
+    if ("frames" in poses or "bones" in poses):  # a segmented stream's manifest has no frames here
+        if (poses.get("frames", s["frames"]), poses.get("bones")) != (s["frames"], s["bones"]):
+            raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
+                              f"bones, the stream {s['frames']} of {s['bones']}")
+
+
+def _vertex_shapes(m: dict, lim: Limits) -> dict:
+    """Rest domain "vertices": frames, bones, the input mesh's vertices and faces, position and
+    weight bits, influences (no geometry image, no video)."""
+    s = {"frames": _int(m, "video.frames", 1, lim.max_frames, "SKINGIM_MAX_FRAMES"),
+         "bones": _int(m, "skeleton.bones", 1, lim.max_bones, "SKINGIM_MAX_BONES"),
+         "connectivity": "original", "rest_domain": "vertices",
+         "vertices": _int(m, "original.vertices", 1, lim.max_vertices, "SKINGIM_MAX_VERTICES"),
+         "faces": _int(m, "original.faces", 0, lim.max_faces, "SKINGIM_MAX_FACES"),
+         "position_bits": _int(m, "original.position_bits", 1, 30),
+         "weight_bits": _int(m, "original.weight_bits", 1, 16),
+         "influences": _int(m, "original.influences", 1, 4)}
+    if m.get("connectivity") != "original":
+        raise FormatError("manifest rest_domain 'vertices' needs connectivity 'original'")
+    _pose_header(m, s)
+    return s
+
+
 def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
     """The shapes a stream manifest declares, checked against each other and against `limits`.
 
@@ -113,6 +149,8 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
             raise FormatError(f"manifest {path} = {x:g} is beyond +-{MAX_MAGNITUDE:g} (decoded "
                               "positions would overflow)")
     t = lim.max_texture
+    if m.get("rest_domain") == "vertices":
+        return _vertex_shapes(m, lim)
     s = {"frames": _int(m, "video.frames", 1, lim.max_frames, "SKINGIM_MAX_FRAMES"),
          "bones": _int(m, "skeleton.bones", 1, lim.max_bones, "SKINGIM_MAX_BONES"),
          "height": _int(m, "gim.height", 1, t, "SKINGIM_MAX_TEXTURE"),
@@ -126,17 +164,7 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
     if s["map_bits"] not in (8, 16):
         raise FormatError(f"manifest skinning.map_bits = {s['map_bits']} is neither 8 nor 16")
     s["position_bits"] = _int(m, "rest.position_bits", 1, 16)
-    poses = m.get("stream", {}).get("poses", {})
-    if not isinstance(poses, dict):
-        raise FormatError("manifest stream.poses is not an object")
-    if "bits" in poses:
-        s["pose_bits"] = _int(m, "stream.poses.bits", 1, 16)
-    if "order" in poses:
-        _int(m, "stream.poses.order", 1, 2)
-    method = poses.get("compression", "lzma")  # per segment (its header); checked when present
-    if poses.get("mode") not in ("quat16", "affine32") or method not in ("lzma", "zlib"):
-        raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
-                          f"{poses.get('compression')!r}")
+    _pose_header(m, s)
     s["strip_triangles"] = _int(m, "rest.strip_triangles", 0, 2 * H * W)
     s["excluded_cells"] = _int(m, "rest.excluded_cells", 0, H * W)
     shape = m.get("video", {}).get("shape")
@@ -159,10 +187,6 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
             raise FormatError(f"the geometry image declares {s['texels']} texels, more than the "
                               f"{lim.max_vertices} vertices allowed (SKINGIM_MAX_VERTICES)")
         s["vertices"] = s["texels"]
-    if ("frames" in poses or "bones" in poses):  # a segmented stream's manifest has no frames here
-        if (poses.get("frames", s["frames"]), poses.get("bones")) != (s["frames"], s["bones"]):
-            raise FormatError(f"pose header declares {poses.get('frames')} frames of {poses.get('bones')} "
-                              f"bones, the stream {s['frames']} of {s['bones']}")
     return s
 
 
@@ -171,7 +195,9 @@ def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple
     size), derived from the declared shapes `s` (`declared_shapes`); exact False marks an upper
     bound. `valid`, the number of valid chart texels (set bits of the mask), makes the texture and
     skinning-map sizes exact."""
-    k, b, W, cr = s["frames"], s["bones"], s["width"], s["chart_rows"]
+    if s.get("rest_domain") == "vertices":
+        return _vertex_bounds(s, m)
+    k, W, cr = s["frames"], s["width"], s["chart_rows"]
     tex = s["texels"] if valid is None else valid + s["n_seam"]
     ex = valid is not None
     map_bytes = 1 if s["map_bits"] <= 8 else 2
@@ -180,11 +206,7 @@ def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple
            "seam": ("lzma", 4 * (3 * s["strip_triangles"] + s["excluded_cells"]), True),
            "ism": ("lzma", 3 * map_bytes * tex, ex), "wsm": ("lzma", 3 * map_bytes * tex, ex),
            "dt_scales": ("raw", 12 * k, True)}
-    ph = m.get("stream", {}).get("poses", {})
-    mode = ph.get("mode") if isinstance(ph, dict) else None
-    method = ph.get("compression") if isinstance(ph, dict) else None
-    per = {"quat16": 14, "affine32": 48}.get(mode)
-    out["poses"] = ("zlib" if method == "zlib" else "lzma", (per or 48) * k * b, per is not None)
+    out["poses"] = _poses_bound(s, m)
     if s["connectivity"] == "original":
         n, f = s["vertices"], s["faces"]
         enc = m.get("original", {}).get("face_encoding")
@@ -195,6 +217,28 @@ def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple
     if isinstance(fx, dict):
         bound = s["vertices"] if fx.get("domain") == "vertex" else tex
         out[str(fx.get("member", "dt_fix"))] = ("lzma", 4 * (k + 4 * k * bound), False)
+    return out
+
+
+def _poses_bound(s: dict, m: dict) -> tuple[str, int, bool]:
+    ph = m.get("stream", {}).get("poses", {})
+    mode = ph.get("mode") if isinstance(ph, dict) else None
+    method = ph.get("compression") if isinstance(ph, dict) else None
+    per = {"quat16": 14, "affine32": 48}.get(mode)
+    return ("zlib" if method == "zlib" else "lzma", (per or 48) * s["frames"] * s["bones"], per is not None)
+
+
+def _vertex_bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """`member_bounds` of rest domain "vertices" (the Draco ``mesh`` member is bounded by its
+    decoder's own checks of the declared counts)."""
+    from skingim.codec.vertex_weights import weights_size
+
+    k, n, K = s["frames"], s["vertices"], s["influences"]
+    out = {"weights": ("lzma", weights_size(n, K, s["bones"], s["weight_bits"]), False),
+           "centers": ("lzma", 12 * n, True), "poses": _poses_bound(s, m)}
+    fx = m.get("stream", {}).get("dt_fix")
+    if isinstance(fx, dict):
+        out[str(fx.get("member", "dt_fix"))] = ("lzma", 4 * (k + 4 * k * n), False)
     return out
 
 

@@ -39,10 +39,13 @@ from skingim.codec.manifest import Manifest, segment_member
 from skingim.codec.maps import decode_map
 from skingim.codec.mask import decode_mask
 from skingim.codec.poses import decode_poses
+from skingim.codec.rest_mesh import decode_rest_mesh
 from skingim.codec.scales import decode_scales
 from skingim.codec.seam import decode_seam
 from skingim.codec.texture import decode_texture, requantize16
+from skingim.codec.vertex_centers import decode_vertex_centers
 from skingim.codec.vertex_map import decode_vertex_map
+from skingim.codec.vertex_weights import decode_vertex_weights
 from skingim.container import ContainerReader
 from skingim.errors import FormatError, SkingimError
 from skingim.gim import GeometryImage, dequantize
@@ -74,24 +77,11 @@ class Decoder:
         try:
             self.manifest = self.reader.manifest
             m = self.header = Manifest.from_json(self.manifest, path)
-            gi, ism, wsm, cor = read_rest_package(self.reader, m)
-            self.gim, self.lin = gi, gi.vertex_texels()
-            self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
-            b, k = m.skeleton.bones, m.video.frames
-            idx, w = decode_ism(ism, m.map_bits), decode_wsm(wsm, m.map_bits)
-            if idx.size and idx.max() >= b:
-                raise FormatError("index skinning map refers to a bone beyond the skeleton")
-            self.skinner = TexelSkinner(X, idx, w, b, m.skinning, self._centers(gi, X, idx, w, cor))
-            self.n_frames, self.fps, self.connectivity = k, m.video.fps, m.connectivity
-            self.video = self.manifest["video"]
+            if m.rest_domain == "vertices":
+                self._open_vertices(m)
+            else:
+                self._open_gim(m)
             self._check_segments()
-            self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
-            if m.original is not None:
-                o = m.original
-                self.faces, order = decode_faces(self.reader.read("faces"), o.face_encoding, o.vertices,
-                                                 o.faces)
-                self.map = decode_vertex_map(self.reader.read("vertex_map"), o.vertices, self.lin, order)
-                self.n_vertices = o.vertices
             self.fix_domain = m.corrections.domain if m.corrections is not None else None
             self._seg: tuple | None = None  # the last segment decoded: (index, _SegmentData)
         except FormatError as exc:
@@ -104,6 +94,51 @@ class Decoder:
         except BaseException:
             self.reader.close()
             raise
+
+    def _open_vertices(self, m: Manifest) -> None:
+        """Rest domain "vertices": the rest mesh, the vertex weights and centers; the skinner runs
+        on the input's vertices and there is no vertex map."""
+        o = m.original
+        n, b = o.vertices, m.skeleton.bones
+        X, self.faces, order = decode_rest_mesh(self.reader.read("mesh"), n, o.faces)
+        idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order)
+        C = None
+        if m.skinning == "orcs":
+            if m.centers == "texture":
+                if "centers" not in m.members:
+                    raise FormatError("the centers member is missing")
+                lo, size = np.asarray(m.offset, dtype=np.float64), np.asarray(m.size, dtype=np.float64)
+                C = dequantize(decode_vertex_centers(self.reader.read("centers"), n, order), lo, size)
+            else:
+                from skingim.skinning.orcs import orcs_centers
+
+                C = orcs_centers(X, self.faces, (idx, w))
+        self.gim = self.lin = self.map = None
+        self.rest_vertices = X
+        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
+        self.n_frames, self.fps, self.connectivity = m.video.frames, m.video.fps, m.connectivity
+        self.video = self.manifest["video"]
+        self.n_vertices = n
+
+    def _open_gim(self, m: Manifest) -> None:
+        """Rest domain "gim": geometry image, skinning maps, centers, faces and vertex map."""
+        gi, ism, wsm, cor = read_rest_package(self.reader, m)
+        self.gim, self.lin = gi, gi.vertex_texels()
+        self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
+        b, k = m.skeleton.bones, m.video.frames
+        idx, w = decode_ism(ism, m.map_bits), decode_wsm(wsm, m.map_bits)
+        if idx.size and idx.max() >= b:
+            raise FormatError("index skinning map refers to a bone beyond the skeleton")
+        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, self._centers(gi, X, idx, w, cor))
+        self.n_frames, self.fps, self.connectivity = k, m.video.fps, m.connectivity
+        self.video = self.manifest["video"]
+        self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
+        if m.original is not None:
+            o = m.original
+            self.faces, order = decode_faces(self.reader.read("faces"), o.face_encoding, o.vertices,
+                                             o.faces)
+            self.map = decode_vertex_map(self.reader.read("vertex_map"), o.vertices, self.lin, order)
+            self.n_vertices = o.vertices
 
     def _centers(self, gi, X, idx, w, cor):
         """ORCS centers of rotation: the stored texture, or recomputed from the decoded rest mesh."""
@@ -141,7 +176,8 @@ class Decoder:
             return self._seg[1]
         try:
             names = self.reader.segment(i)
-            data = _SegmentData(self.reader, i, self.header, names, self.n_vertices, len(self.lin))
+            data = _SegmentData(self.reader, i, self.header, names, self.n_vertices,
+                                0 if self.lin is None else len(self.lin))
         except FormatError as exc:
             msg = str(exc)
             raise FormatError(msg if msg.startswith(str(self.path)) else f"{self.path}: {msg}") from None
@@ -178,6 +214,16 @@ class Decoder:
     def _segment_frames(self, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
         """Frames start..stop-1 of segment i: its video is decoded from its key frame on."""
         sd = self.segment(i)
+        if self.header.rest_domain == "vertices":  # no video: skinning plus corrections
+            fixes = sd.fixes.frames() if sd.fixes is not None else None
+            for f in range(sd.first, stop):
+                fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
+                if f >= start:
+                    Y = sd.skinned(self.skinner, f - sd.first)
+                    if fix is not None and dt:
+                        Y[fix[0]] += fix[1]
+                    yield Y
+            return
         if not dt:
             for f in range(start, stop):
                 yield self._out(sd.skinned(self.skinner, f - sd.first))
@@ -240,7 +286,9 @@ class _SegmentData:
             raise FormatError(f"segment {i} poses are {ph.get('frames')} frames of {ph.get('bones')} "
                               f"bones, expected {seg.frames} of {m.skeleton.bones}")
         self.R, self.T, self.q = decode_poses(reader.read(segment_member(i, "poses")), ph)
-        self.scales = decode_scales(reader.read(segment_member(i, "dt_scales")), seg.frames)
+        self.scales = None
+        if "dt_scales" in m.segment_members():
+            self.scales = decode_scales(reader.read(segment_member(i, "dt_scales")), seg.frames)
         self.fixes = None
         if m.corrections is not None:
             fx = m.corrections

@@ -63,10 +63,13 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     with ContainerReader(out_path) as r:
         summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, anim.n_frames,
                                manifest.video.fps)
+    gi = rest.gi
     summary.update({
-        "width": rest.gi.width, "height": rest.gi.height, "bones": sk.skel.n_bones, "codec": s.codec,
+        "width": None if gi is None else gi.width, "height": None if gi is None else gi.height,
+        "bones": sk.skel.n_bones, "codec": s.codec if gi is not None else None,
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
-        "texels": len(rest.lin), "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
+        "rest_domain": rest.domain, "texels": 0 if rest.lin is None else len(rest.lin),
+        "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
         "frames_per_second_encode": anim.n_frames / max(st.seconds, 1e-9),
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
     if st.search is not None:
@@ -81,8 +84,9 @@ def _write(out_path, manifest: Manifest, rest: RestStage, st: StreamStage) -> No
             cw.add(name, data)
         for i, seg in enumerate(st.segments):
             cw.begin_segment(seg.first, seg.frames)
-            members = {"header": segment_header(seg), "poses": seg.pose_bytes, "dt_video": seg.video,
-                       "dt_scales": encode_scales(seg.scales)}
+            members = {"header": segment_header(seg), "poses": seg.pose_bytes}
+            if seg.video is not None:
+                members.update(dt_video=seg.video, dt_scales=encode_scales(seg.scales))
             if seg.fix_bytes is not None:
                 members["dt_fix"] = seg.fix_bytes
             for name in manifest.segment_members():
@@ -104,17 +108,16 @@ def segment_header(seg) -> bytes:
 def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
               st: StreamStage) -> Manifest:
     gi, skel, k = rest.gi, sk.skel, anim.n_frames
-    b = skel.n_bones
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
     members = list(rest.members)
+    if rest.domain == "vertices":
+        return _vertex_manifest(anim, s, box, sk, rest, st, fps, members)
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
-        position_bits=int(s.position_bits), strip_triangles=int(len(gi.strip)),
+        position_bits=s.gim_position_bits(), strip_triangles=int(len(gi.strip)),
         excluded_cells=int(len(gi.excluded_cells)),
         offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
-        skeleton=Skeleton(b, list(skel.names) if skel.names else [f"bone{j}" for j in range(b)],
-                          [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))],
-                          sk.source),
+        skeleton=_skeleton(skel, sk.source),
         skinning=sk.skinning, map_bits=sk.map_bits, centers=s.centers if sk.skinning == "orcs" else None,
         video=Video("dt_video", s.codec, st.quality, (gi.height, gi.width), k, fps),
         poses={"member": "poses", **st.pose_header}, dt=st.dt, connectivity=s.connectivity,
@@ -125,6 +128,31 @@ def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: 
         original=None if rest.original is None else Original(**rest.original),
         metadata={"tool": "skingim", "width": rest.width, "skeleton_source": sk.source,
                   "scale_quantile": s.scale_quantile, "quality_search": st.search})
+
+
+def _skeleton(skel, source: str) -> Skeleton:
+    b = skel.n_bones
+    return Skeleton(b, list(skel.names) if skel.names else [f"bone{j}" for j in range(b)],
+                    [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))], source)
+
+
+def _vertex_manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
+                     st: StreamStage, fps: float, members: list) -> Manifest:
+    """Rest domain "vertices": no geometry image, no DT video (see `skingim.codec.manifest`)."""
+    k = anim.n_frames
+    return Manifest(
+        gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
+        offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
+        skeleton=_skeleton(sk.skel, sk.source), skinning=sk.skinning, map_bits=0,
+        centers=s.centers if sk.skinning == "orcs" else None,
+        video=Video("", "", None, (0, 0), k, fps), poses={"member": "poses", **st.pose_header}, dt=False,
+        connectivity="original",
+        source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
+                "fps": fps, "diag": box.diag},
+        members=members, segment_frames=st.segments[0].frames, segment_count=len(st.segments),
+        corrections=None if st.fix_info is None else Corrections(**st.fix_info),
+        original=Original(**rest.original), metadata={"tool": "skingim", "skeleton_source": sk.source},
+        rest_domain="vertices")
 
 
 def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dict:

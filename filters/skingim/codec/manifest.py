@@ -10,11 +10,18 @@ and encodings; ``model`` the quantization box; ``skeleton`` bones, names, parent
 (member, codec, quality, shape, frames, fps); ``stream`` the poses header, the DT scales and the
 corrections (``dt_fix``: step, threshold, domain, prediction); ``dt``; ``connectivity``;
 ``original`` (connectivity "original": counts and encodings of ``faces`` / ``vertex_map``);
-``source`` the input's counts, fps and diagonal; ``metadata`` (informative only); ``members`` the
+``source`` the input's counts, fps and diagonal; ``rest_domain`` "vertices" or "gim" (absent:
+"gim"); ``metadata`` (informative only); ``members`` the
 rest member names in container order; ``segments`` the segmentation of the stream: ``frames`` per
 segment (the last may hold fewer), ``count``, the ``members`` of every segment (``header``,
 ``poses``, ``dt_video``, ``dt_scales`` [, ``dt_fix``]), each stored as ``s<index>/<member>``
 (`segment_member`). Version 2 had one member per signal and no segments.
+
+Rest domain "vertices" (connectivity "original" only): no ``gim``, ``rest`` and ``textures``
+sections, ``video`` holds ``frames`` and ``fps`` only (``member`` null: no DT video, ``dt`` false),
+no DT scales; ``original`` holds ``mesh`` "draco", ``position_bits``, ``weight_bits`` and
+``influences``; the rest members are ``mesh``, ``weights`` [, ``centers``] and every segment holds
+``header``, ``poses`` [, ``dt_fix``].
 """
 
 from __future__ import annotations
@@ -95,13 +102,25 @@ class Corrections:
 
 @dataclass(frozen=True)
 class Original:
+    """Connectivity "original": the output mesh's counts; rest domain "gim": the encodings of the
+    ``faces`` and ``vertex_map`` members; rest domain "vertices": the ``mesh`` member's encoding
+    ("draco") and position bits, the ``weights`` member's bits and influences per vertex."""
+
     vertices: int
     faces: int
-    face_encoding: str
-    map_encoding: str
-    pinned: int
+    face_encoding: str | None = None
+    map_encoding: str | None = None
+    pinned: int = 0
+    mesh: str | None = None
+    position_bits: int | None = None
+    weight_bits: int | None = None
+    influences: int | None = None
 
     def to_json(self) -> dict:
+        if self.mesh is not None:
+            return {"vertices": self.vertices, "faces": self.faces, "mesh": self.mesh,
+                    "position_bits": self.position_bits, "weight_bits": self.weight_bits,
+                    "influences": self.influences}
         return {"vertices": self.vertices, "faces": self.faces, "face_encoding": self.face_encoding,
                 "map_encoding": self.map_encoding, "pinned": self.pinned}
 
@@ -129,6 +148,7 @@ class Manifest:
     corrections: Corrections | None = None
     original: Original | None = None
     metadata: dict = field(default_factory=dict)
+    rest_domain: str = "gim"
 
     def texture_bits(self) -> list[tuple[str, int, str]]:
         out = [("mcgim", self.position_bits, "pred-lzma"), ("ism", self.map_bits, "planes-lzma"),
@@ -136,10 +156,14 @@ class Manifest:
         return out + ([("cor", 16, "pred-lzma")] if "cor" in self.members else [])
 
     def segment_members(self) -> list[str]:
-        """The members every segment holds, in container order."""
-        return list(SEGMENT_MEMBERS[:4]) + (["dt_fix"] if self.corrections is not None else [])
+        """The members every segment holds, in container order (rest domain "vertices": no DT video
+        and no scales)."""
+        video = [] if self.rest_domain == "vertices" else list(SEGMENT_MEMBERS[2:4])
+        return list(SEGMENT_MEMBERS[:2]) + video + (["dt_fix"] if self.corrections is not None else [])
 
     def to_json(self) -> dict:
+        if self.rest_domain == "vertices":
+            return self._vertices_json()
         H, W = self.video.shape
         stream = {"poses": self.poses, "dt_scales": {"member": "dt_scales", "dtype": "<f4", "channels": 3,
                                                      "convention": "DT = (D - 0.5) * 2 s"}}
@@ -165,6 +189,25 @@ class Manifest:
             out["original"] = self.original.to_json()
         return out
 
+    def _vertices_json(self) -> dict:
+        """Rest domain "vertices": no ``gim``, ``rest``, ``textures`` sections; ``video`` keeps the
+        frame count and rate only (member null: no DT video); no DT scales."""
+        stream = {"poses": self.poses}
+        if self.corrections is not None:
+            stream["dt_fix"] = self.corrections.to_json()
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "rest_domain": "vertices",
+            "model": {"offset": self.offset, "size": self.size},
+            "skeleton": self.skeleton.to_json(),
+            "skinning": {"method": self.skinning, "centers": self.centers},
+            "video": {"member": None, "frames": self.video.frames, "fps": self.video.fps},
+            "stream": stream, "dt": False, "connectivity": self.connectivity, "source": self.source,
+            "metadata": self.metadata, "members": self.members,
+            "segments": {"frames": self.segment_frames, "count": self.segment_count,
+                         "members": self.segment_members()},
+            "original": self.original.to_json(),
+        }
+
     @classmethod
     def from_json(cls, m: dict, path="") -> Manifest:
         """Read a stored manifest; raises FormatError (prefixed with `path`) on a wrong format,
@@ -185,6 +228,11 @@ class Manifest:
 
     @classmethod
     def _parse(cls, m: dict) -> Manifest:
+        domain = m.get("rest_domain", "gim")
+        if domain not in ("gim", "vertices"):
+            raise FormatError(f"unknown rest domain {domain!r}")
+        if domain == "vertices":
+            return cls._parse_vertices(m)
         vid = _get(m, "video")
         shape = _get(vid, "shape")
         if not isinstance(shape, list) or len(shape) != 2:
@@ -238,3 +286,51 @@ class Manifest:
             dt=bool(m.get("dt", True)), connectivity=connectivity, source=dict(m.get("source", {})),
             members=members, segment_frames=seg_frames, segment_count=seg_count,
             corrections=corr, original=original, metadata=dict(m.get("metadata") or {}))
+
+    @classmethod
+    def _parse_vertices(cls, m: dict) -> Manifest:
+        """Rest domain "vertices" (see `_vertices_json`)."""
+        if m.get("connectivity") != "original":
+            raise FormatError("rest domain 'vertices' needs connectivity 'original'")
+        vid = _get(m, "video")
+        k = _typed(_get(vid, "frames"), int, "video.frames")
+        video = Video("", "", None, (0, 0), k, _typed(vid.get("fps", 30.0), float, "video.fps"))
+        fx = _get(m, "stream", "dt_fix", default=None)
+        corr = None
+        if fx is not None:
+            corr = Corrections(str(_get(fx, "member")), _typed(_get(fx, "step"), float, "dt_fix.step"),
+                               _typed(fx.get("threshold", 0.0), float, "dt_fix.threshold"),
+                               fx.get("domain"), fx.get("prediction", "none"))
+            if corr.domain != "vertex":
+                raise FormatError(f"rest domain 'vertices' needs vertex corrections, not {corr.domain!r}")
+            if corr.prediction not in ("none", "previous-frame"):
+                raise FormatError(f"unknown correction prediction {corr.prediction!r}")
+        o = _get(m, "original")
+        if o.get("mesh") != "draco":
+            raise FormatError(f"unknown rest mesh encoding {o.get('mesh')!r}")
+        original = Original(_typed(_get(o, "vertices"), int, "original.vertices"),
+                            _typed(_get(o, "faces"), int, "original.faces"), mesh="draco",
+                            position_bits=_typed(_get(o, "position_bits"), int, "original.position_bits"),
+                            weight_bits=_typed(_get(o, "weight_bits"), int, "original.weight_bits"),
+                            influences=_typed(_get(o, "influences"), int, "original.influences"))
+        members = _get(m, "members")
+        if not isinstance(members, list):
+            raise FormatError("manifest entry members is malformed")
+        seg_frames = _typed(_get(m, "segments", "frames"), int, "segments.frames")
+        seg_count = _typed(_get(m, "segments", "count"), int, "segments.count")
+        if seg_frames < 1 or seg_count != -(-k // seg_frames):
+            raise FormatError(f"manifest segments ({seg_count} of {seg_frames} frames) do not cover the "
+                              f"{k} frames")
+        sk = _get(m, "skinning")
+        return cls(
+            gim={}, position_bits=original.position_bits, strip_triangles=0, excluded_cells=0,
+            offset=_get(m, "model", "offset"), size=_get(m, "model", "size"),
+            skeleton=Skeleton(_typed(_get(m, "skeleton", "bones"), int, "skeleton.bones"),
+                              _get(m, "skeleton", "names", default=[]),
+                              _get(m, "skeleton", "parents", default=[]),
+                              _get(m, "skeleton", "source", default="")),
+            skinning=str(_get(sk, "method")), map_bits=0, centers=sk.get("centers"), video=video,
+            poses=dict(_get(m, "stream", "poses")), dt=False, connectivity="original",
+            source=dict(m.get("source", {})), members=members, segment_frames=seg_frames,
+            segment_count=seg_count, corrections=corr, original=original,
+            metadata=dict(m.get("metadata") or {}), rest_domain="vertices")

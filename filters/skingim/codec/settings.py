@@ -30,7 +30,8 @@ from skingim.errors import SkingimError
 from skingim.video import CODECS, DEFAULT_CODEC
 
 __all__ = ["EncodeSettings", "Option", "auto_width", "options", "cli_arguments", "range_text",
-           "DEFAULT_QUALITY", "REFERENCE_VERTICES", "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
+           "DEFAULT_QUALITY", "GIM_POSITION_BITS", "DEFAULT_WEIGHT_BITS",
+           "REFERENCE_VERTICES", "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
 
 # The automatic width scales with the square root of the vertex count from one reference: the
 # paper's horse (horse_gallop, 8431 vertices), for which W = 128 was measured the cheapest at the
@@ -42,6 +43,8 @@ REFERENCE_WIDTH = 128
 DECOMPOSE_VERTEX_FRAMES = 1_200_000
 # the video quality when neither a quality nor a target error is given (other codecs: their own)
 DEFAULT_QUALITY = {"svtav1": 55}
+GIM_POSITION_BITS = 12  # rest positions in the geometry image (the DT and corrections absorb the rest)
+DEFAULT_WEIGHT_BITS = 8  # quantized vertex weights, rest domain "vertices"
 
 
 def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
@@ -138,8 +141,22 @@ class EncodeSettings:
     dt: str = _opt("auto", "DT video",
                    "auto: code the stream with and without the DT video and keep the smaller (same "
                    "error bound); on; off: skinning plus corrections", "enum", choices=("auto", "on", "off"))
-    position_bits: int = _opt(12, "Position bits", "bits of the rest positions in the container",
-                              "int", 8, 16, advanced=True)
+    rest_domain: str = _opt(
+        "auto", "Rest domain",
+        "where the rest pose and weights are coded: vertices (connectivity original only: one Draco "
+        "mesh of the input's vertices and faces, weights per vertex, no DT video), gim (the geometry "
+        "image, skinning maps and vertex map); auto: vertices with connectivity original unless the "
+        "DT video is asked for (dt on), else gim",
+        "enum", choices=("auto", "vertices", "gim"))
+    position_bits: int | None = _opt(
+        None, "Position bits",
+        "bits of the rest positions in the container; 0: automatic (12 in the geometry image; on the "
+        "vertices, from the correction threshold: `vertex_position_bits`)", "int", 8, 16, off=0,
+        advanced=True)
+    weight_bits: int | None = _opt(
+        None, "Weight bits",
+        "rest domain vertices: bits of the quantized vertex weights; 0: automatic "
+        f"({DEFAULT_WEIGHT_BITS})", "int", 4, 16, off=0, advanced=True)
     map_bits: int | None = _opt(None, "Skinning map bits",
                                 "bits of the skinning maps, 8 or 16; 0: 8 when the bones fit",
                                 "int", 8, 16, off=0, advanced=True)
@@ -210,6 +227,12 @@ class EncodeSettings:
             raise SkingimError(f"target error must be positive, got {self.target_error}")
         if isinstance(self.skeleton, str | os.PathLike) and not os.path.isfile(self.skeleton):
             raise SkingimError(f"{self.skeleton}: no such skeleton file")
+        if self.connectivity == "gim" and self.rest_domain == "vertices":
+            raise SkingimError("rest domain 'vertices' needs connectivity 'original' (the geometry "
+                               "image's own mesh has no input vertices)")
+        if self.dt == "on" and self.rest_domain == "vertices":
+            raise SkingimError("rest domain 'vertices' has no DT video (the DT is a texel-domain video): "
+                               "use dt off / auto, or rest domain gim")
         if self.map_bits not in (None, 8, 16):
             raise SkingimError(f"map bits must be 8 or 16, got {self.map_bits}")
         return self
@@ -224,6 +247,17 @@ class EncodeSettings:
     def threshold_pct(self) -> float | None:
         """The correction threshold in percent: the target error when given, else max_texel_error."""
         return self.target_error if self.target_error is not None else self.max_texel_error
+
+    @property
+    def vertex_domain(self) -> bool:
+        """True when the rest package is coded on the input's vertices (rest domain "vertices",
+        or "auto" with connectivity "original" and the DT video not asked for)."""
+        return self.rest_domain == "vertices" or (self.rest_domain == "auto" and self.dt != "on"
+                                                  and self.connectivity == "original")
+
+    def gim_position_bits(self) -> int:
+        """Bits of the geometry image's rest positions (the given ones, else GIM_POSITION_BITS)."""
+        return int(self.position_bits) if self.position_bits is not None else GIM_POSITION_BITS
 
     def default_quality(self) -> int | None:
         return self.quality if self.quality is not None else DEFAULT_QUALITY.get(self.codec)

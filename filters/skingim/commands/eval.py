@@ -79,8 +79,10 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
             out["max_vertex_error_pct"] = max_vertex_error_pct(A, np.stack(full), diag)
             out["skinning_only_kg_error"] = kg_error(A, np.stack(skin))
         out.update(rates)
-        out.update({"width": d.gim.width, "height": d.gim.height, "bones": d.skinner.b,
-                    "codec": d.video["codec"], "connectivity": d.connectivity})
+        gi = d.gim  # None with rest domain "vertices" (no geometry image, no video)
+        out.update({"width": None if gi is None else gi.width, "height": None if gi is None else gi.height,
+                    "bones": d.skinner.b, "codec": d.video.get("codec"), "connectivity": d.connectivity,
+                    "rest_domain": d.header.rest_domain})
         out["per_frame"] = per_frame
     return out
 

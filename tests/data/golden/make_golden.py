@@ -4,7 +4,9 @@
     .venv/bin/python tests/data/golden/make_golden.py --check  # re-encode and compare, exit 1 on a diff
 
 Stream files: the first 12 frames of horse_gallop and the first 30 of elastic_cow (the shared datasets'
-anim.npz), each with the encoder defaults and with connectivity "gim". tests/test_golden.py
+anim.npz), each with the encoder defaults (rest domain "vertices"), with the rest package in the
+geometry image (``rest_domain="gim"``: the files that were the defaults until the vertex-domain
+rest package, unchanged byte for byte) and with connectivity "gim". tests/test_golden.py
 re-encodes them and asserts the bytes are identical: a refactoring of the codec must not change
 its output. Rewrite the files only on a deliberate format or encoder change.
 
@@ -27,8 +29,10 @@ HERE = Path(__file__).resolve().parent
 # name -> (dataset, frames, encoder keyword arguments)
 CASES = {
     "horse_gallop_12_default": ("horse_gallop", 12, {}),
+    "horse_gallop_12_original_gim": ("horse_gallop", 12, {"rest_domain": "gim"}),
     "horse_gallop_12_gim": ("horse_gallop", 12, {"connectivity": "gim"}),
     "elastic_cow_30_default": ("elastic_cow", 30, {}),
+    "elastic_cow_30_original_gim": ("elastic_cow", 30, {"rest_domain": "gim"}),
     "elastic_cow_30_gim": ("elastic_cow", 30, {"connectivity": "gim"}),
 }
 
@@ -51,7 +55,20 @@ def encode_case(datasets: Path, name: str, out: Path) -> None:
 def member_cases() -> dict:
     """name -> (encode() -> bytes, decode(bytes) -> value, expected value) of every member pair."""
     import numpy as np
-    from skingim.codec import corrections, faces, maps, mask, poses, scales, seam, texture, vertex_map
+    from skingim.codec import (
+        corrections,
+        faces,
+        maps,
+        mask,
+        poses,
+        rest_mesh,
+        scales,
+        seam,
+        texture,
+        vertex_centers,
+        vertex_map,
+        vertex_weights,
+    )
 
     valid = np.arange(35).reshape(5, 7) % 3 != 0
     strip = np.array([[0, 1, 5], [1, 2, 6], [3, 4, 8]])
@@ -96,7 +113,41 @@ def member_cases() -> dict:
                 M[r, ids[r, t]] += q[r, t]
         return M.round(4).tolist()
 
+    # rest domain "vertices": an octahedron on the 8-bit grid of the box [0, 255]^3 (exact), weights
+    # that are multiples of 1/255 (exact at 8 bits), 16-bit centers
+    octa_v = np.array([[0, 127, 127], [255, 127, 127], [127, 0, 127], [127, 255, 127], [127, 127, 0],
+                       [127, 127, 255]], dtype=np.float64)
+    Wd = np.zeros((6, 6))
+    Wd[0, 2] = 1.0
+    Wd[1, [1, 5]] = [204 / 255, 51 / 255]
+    Wd[2, [0, 3, 4]] = [102 / 255, 102 / 255, 51 / 255]
+    Wd[3, [0, 1, 2, 5]] = [0.4, 0.2, 0.2, 0.2]
+    Wd[4, 4] = 1.0
+    Wd[5, [3, 4]] = [0.6, 0.4]
+    worder = np.array([2, 0, 4, 1, 3, 5])
+    want_idx = [[2, 2, 2, 2], [1, 5, 5, 5], [0, 3, 4, 4], [0, 1, 2, 5], [4, 4, 4, 4], [3, 4, 4, 4]]
+    want_w = [[1, 0, 0, 0], [0.8, 0.2, 0, 0], [0.4, 0.4, 0.2, 0], [0.4, 0.2, 0.2, 0.2], [1, 0, 0, 0],
+              [0.6, 0.4, 0, 0]]
+    Qc = np.array([[0, 65535, 7], [300, 65000, 7], [299, 1, 8], [65535, 0, 0]], dtype=np.uint16)
+    corder = np.array([3, 1, 0, 2])
+
+    def mesh_out(data):
+        X, Fo, order_ = rest_mesh.decode_rest_mesh(data, 6, 8)
+        return [X.tolist(), Fo.tolist(), sorted(order_.tolist())]
+
+    def weights_out(data):
+        i, w = vertex_weights.decode_vertex_weights(data, 6, 4, 6, 8, worder)
+        return [i.tolist(), np.round(w, 6).tolist()]
+
     return {
+        "rest_mesh": (lambda: rest_mesh.encode_rest_mesh(octa_v, octa, 8, np.zeros(3), np.full(3, 255.0))[0],
+                      mesh_out, [octa_v.tolist(), faces.canonical_faces(octa).tolist(), list(range(6))]),
+        "vertex_weights": (lambda: vertex_weights.encode_vertex_weights(
+            *vertex_weights.quantize_vertex_weights(Wd, 4, 8), worder, 6, 8), weights_out,
+            [want_idx, want_w]),
+        "vertex_centers": (lambda: vertex_centers.encode_vertex_centers(Qc, corder),
+                           lambda d: vertex_centers.decode_vertex_centers(d, 4, corder).tolist(),
+                           Qc.tolist()),
         "mask": (lambda: mask.encode_mask(valid), lambda d: mask.decode_mask(d, 5, 7).tolist(),
                  valid.tolist()),
         "seam": (lambda: seam.encode_seam(strip, excluded),

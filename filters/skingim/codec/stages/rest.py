@@ -1,5 +1,13 @@
-"""Stage 2: the rest package - geometry image, skinning maps, centers, vertex map - exactly as the
-decoder will read it (closed loop: the encoder skins with the decoded values).
+"""Stage 2: the rest package, exactly as the decoder will read it (closed loop: the encoder skins
+with the decoded values).
+
+Rest domain "vertices" (connectivity "original", the default): the input's rest mesh as one Draco
+mesh (`skingim.codec.rest_mesh`, positions quantized to `vertex_position_bits`), the vertex
+weights pruned to 4 and quantized (`skingim.codec.vertex_weights`), and with ORCS the vertices'
+centers of rotation (`skingim.codec.vertex_centers`, or recomputed by the decoder); the skinner
+then runs on the input's vertices.
+
+Rest domain "gim" - geometry image, skinning maps, centers, vertex map:
 
 1. multi-chart geometry image of the rest pose (`skingim.gim.generate_gim`) in the quantization
    box of all frames; inside the container the positions are re-quantized to ``position_bits``
@@ -24,20 +32,32 @@ from skingim.animation import Animation
 from skingim.codec.faces import canonical_faces, encode_faces
 from skingim.codec.maps import encode_map
 from skingim.codec.mask import encode_mask
+from skingim.codec.rest_mesh import decode_rest_mesh, encode_rest_mesh
 from skingim.codec.seam import encode_seam
-from skingim.codec.settings import EncodeSettings, auto_width
+from skingim.codec.settings import DEFAULT_WEIGHT_BITS, EncodeSettings, auto_width
 from skingim.codec.stages.skeleton import SkeletonStage
 from skingim.codec.stages.vertex_fit import original_vertex_map
 from skingim.codec.texture import encode_texture, requantize16, split_texels
+from skingim.codec.vertex_centers import decode_vertex_centers, encode_vertex_centers
 from skingim.codec.vertex_map import decode_vertex_map, encode_vertex_map
+from skingim.codec.vertex_weights import (
+    MAX_INFLUENCES,
+    decode_vertex_weights,
+    encode_vertex_weights,
+    quantize_vertex_weights,
+)
 from skingim.errors import SkingimError
 from skingim.gim import QMAX, dequantize, generate_gim, quantize
 from skingim.skinning.maps import decode_ism, decode_wsm, encode_skinning_maps
 from skingim.skinning.sparse import prune_weights
 from skingim.skinning.texel import TexelSkinner
 
-__all__ = ["Box", "RestStage", "quantization_box", "rest_stage"]
+__all__ = ["Box", "RestStage", "quantization_box", "rest_stage", "vertex_position_bits"]
 
+# rest domain "vertices": the rest positions' largest quantization error, share of the correction
+# threshold (`vertex_position_bits`), and the bits without corrections
+POSITION_SHARE = 0.1
+UNBOUNDED_POSITION_BITS = 14
 ERROR_FRAMES = 8  # frames (with the rest) over which the geometry image pins badly resampled vertices
 FIT_FRAMES = 16  # frames the vertex map is fitted over
 
@@ -54,15 +74,16 @@ class Box:
 
 @dataclass
 class RestStage:
-    gi: object  # GeometryImage as the decoder rebuilds it
-    width: int
-    lin: np.ndarray  # (nv,) texel index of every reconstruction vertex
-    Fv: np.ndarray  # (nv,3) source vertices of each texel's triangle
-    bary: np.ndarray  # (nv,3) their barycentrics
-    skinner: TexelSkinner
+    gi: object | None  # GeometryImage as the decoder rebuilds it (None: rest domain "vertices")
+    width: int | None
+    lin: np.ndarray | None  # (nv,) texel index of every reconstruction vertex
+    Fv: np.ndarray | None  # (nv,3) source vertices of each texel's triangle
+    bary: np.ndarray | None  # (nv,3) their barycentrics
+    skinner: TexelSkinner  # skins the texels, or the input's vertices (rest domain "vertices")
     members: dict  # rest member name -> bytes, in container order (absent members left out)
-    Mv: object | None  # (n, nv) decoded vertex map (connectivity "original")
+    Mv: object | None  # (n, nv) decoded vertex map (connectivity "original", rest domain "gim")
     original: dict | None  # the manifest's "original" section
+    domain: str = "gim"  # the rest domain: "gim" or "vertices"
 
 
 def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
@@ -117,7 +138,7 @@ def _vertex_map(anim, s: EncodeSettings, box: Box, width, sample, rest):
         # correction in most frames.
         bad = np.flatnonzero(err > float(s.pin_above) * box.tau)
         if len(bad):
-            rest = _rest_gim(V, F, width, box, sample, s.position_bits, bad)
+            rest = _rest_gim(V, F, width, box, sample, s.gim_position_bits(), bad)
             ids, vb, err = fit(*rest[:1], *rest[2:])
             pinned = len(bad)
     lin = rest[1]
@@ -128,8 +149,73 @@ def _vertex_map(anim, s: EncodeSettings, box: Box, width, sample, rest):
     return rest, faces, vmap, Mv, info
 
 
+def vertex_position_bits(box: Box, s: EncodeSettings) -> int:
+    """Draco quantization bits of the rest positions (rest domain "vertices"): the given ones, else
+    the fewest bits (8..16) whose largest position error sqrt(3) / 2 * step (step: the box's largest
+    side / (2^q - 1)) stays within POSITION_SHARE of the correction threshold; without corrections
+    UNBOUNDED_POSITION_BITS."""
+    if s.position_bits is not None:
+        return int(s.position_bits)
+    if box.tau is None:
+        return UNBOUNDED_POSITION_BITS
+    span = float(np.max(box.size))
+    for q in range(8, 17):
+        if np.sqrt(3.0) / 2.0 * span / ((1 << q) - 1) <= POSITION_SHARE * box.tau:
+            return q
+    return 16
+
+
+def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
+    """Rest domain "vertices": the rest mesh (Draco), the vertex weights and the centers, decoded
+    again; the skinner runs on the input's vertices. Raises ValueError when Draco does not keep
+    the mesh as it is."""
+    F = np.asarray(anim.F, dtype=np.int64)
+    V = np.asarray(anim.rest_pose, dtype=np.float64)
+    n, b = anim.n_vertices, sk.skel.n_bones
+    report(1, 4, "rest mesh")
+    q = vertex_position_bits(box, s)
+    mesh, order = encode_rest_mesh(V, F, q, box.lo, box.size)
+    X, _, _ = decode_rest_mesh(mesh, n, len(F))
+    report(2, 4, "vertex weights")
+    K = min(MAX_INFLUENCES, b)
+    wb = int(s.weight_bits or DEFAULT_WEIGHT_BITS)
+    Wv = np.asarray(sk.skel.W, dtype=np.float64)
+    weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb)
+    idx, w = decode_vertex_weights(weights, n, K, b, wb, order)
+    members = {"mesh": mesh, "weights": weights}
+    C = None
+    if sk.skinning == "orcs":
+        from skingim.skinning.orcs import orcs_centers
+
+        report(3, 4, "centers of rotation")
+        if s.centers == "texture":
+            Qc = quantize(orcs_centers(V, F, Wv), box.lo, box.size)
+            members["centers"] = encode_vertex_centers(Qc, order)
+            C = dequantize(decode_vertex_centers(members["centers"], n, order), box.lo, box.size)
+        else:
+            C = orcs_centers(X, F, (idx, w))
+    skinner = TexelSkinner(X, idx, w, b, sk.skinning, C)
+    original = {"vertices": n, "faces": int(len(F)), "mesh": "draco", "position_bits": q,
+                "weight_bits": wb, "influences": K}
+    report(4, 4, "static done")
+    return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices")
+
+
 def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
-    """Build the rest package and the texel skinner the stream stage skins with."""
+    """Build the rest package and the skinner the stream stage skins with: on the input's vertices
+    (rest domain "vertices"; with "auto", the geometry image when Draco cannot keep the mesh), else
+    the geometry image's texels."""
+    if s.vertex_domain:
+        try:
+            return _vertex_rest(anim, s, box, sk, report)
+        except ValueError as exc:
+            if s.rest_domain == "vertices":
+                raise SkingimError(f"rest domain 'vertices': {exc}; use --rest-domain gim") from None
+    return _gim_rest(anim, s, box, sk, report)
+
+
+def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
+    """Rest domain "gim": geometry image, skinning maps, centers texture, vertex map."""
     F = np.asarray(anim.F, dtype=np.int64)
     V = np.asarray(anim.rest_pose, dtype=np.float64)
     n = anim.n_vertices
@@ -137,7 +223,7 @@ def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, 
     width = s.width or auto_width(n, s.connectivity)
     k = anim.n_frames
     sample = anim.P[np.unique(np.linspace(0, k - 1, min(ERROR_FRAMES, k)).astype(int))]
-    rest = _rest_gim(V, F, width, box, sample, s.position_bits)
+    rest = _rest_gim(V, F, width, box, sample, s.gim_position_bits())
     members = {}
     Mv = original = None
     if s.connectivity == "original":
@@ -169,7 +255,7 @@ def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, 
             C = orcs_centers(X, gi.faces(), (idx_d, w_d))
     skinner = TexelSkinner(X, idx_d, w_d, sk.skel.n_bones, sk.skinning, C)
 
-    L = (1 << int(s.position_bits)) - 1
+    L = (1 << int(s.gim_position_bits())) - 1
     Qt = np.rint(gi.Q.reshape(-1, 3)[lin].astype(np.float64) / QMAX * L).astype(np.int64)
     # the strip table only serves the reconstructed mesh (and centers recomputed over it)
     keep_seam = s.connectivity == "gim" or (sk.skinning == "orcs" and s.centers == "recompute")

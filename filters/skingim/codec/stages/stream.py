@@ -1,6 +1,10 @@
 """Stage 3: the stream - poses, the differential-texture (DT) video and the corrections.
 
-Per frame f:
+Rest domain "vertices": there is no DT video; per frame the input's vertices are skinned with the
+decoded rest mesh, weights and poses, and the vertices missing their target by more than tau are
+corrected (closed loop).
+
+Rest domain "gim", per frame f:
 
 * target texel positions t_f = sum_c bary_c P_f[F[tri, c]] (the exact correspondence);
 * skinned texels s_f from the *decoded* rest positions, weights, centers and poses;
@@ -50,8 +54,8 @@ class StreamSegment:
     frames: int
     pose_bytes: bytes
     pose_header: dict
-    video: bytes
-    scales: np.ndarray  # (frames,3) float32 DT scales
+    video: bytes | None  # None: no DT video (rest domain "vertices")
+    scales: np.ndarray | None  # (frames,3) float32 DT scales
     fix_bytes: bytes | None
 
 
@@ -77,6 +81,8 @@ class _Frames:
         return self.rest.skinner(self.R[f], self.T[f], None if self.q is None else self.q[f])
 
     def residual(self, f: int) -> np.ndarray:
+        if self.rest.domain == "vertices":
+            return self.P[f].astype(np.float64) - self.skinned(f)
         target = np.einsum("nc,nca->na", self.rest.bary, self.P[f][self.rest.Fv].astype(np.float64))
         return target - self.skinned(f)
 
@@ -157,6 +163,18 @@ def _corrections(fr: _Frames, rest: RestStage, s: EncodeSettings, box: Box, scal
     return encode_corrections(out, k, bound)
 
 
+def _vertex_corrections(fr: _Frames, box: Box, a: int, b: int) -> bytes:
+    """Rest domain "vertices" (no DT video): closed-loop corrections of frames a..b-1, the output
+    vertices whose skinned position misses the input by more than tau."""
+    step = box.tau * FIX_STEP
+    out = []
+    for f in range(a, b):
+        err = fr.residual(f)
+        ids = np.flatnonzero(np.linalg.norm(err, axis=1) > box.tau)
+        out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
+    return encode_corrections(out, b - a, fr.P.shape[1])
+
+
 def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
     """(DT video on, quality) pairs to encode; the one with the fewest bytes is kept."""
     quality = s.default_quality()
@@ -181,6 +199,11 @@ def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, r
     fr = _Frames(anim, rest, Rd, Td, qd)
 
     def encode(use_dt: bool, q):
+        if rest.domain == "vertices":  # skinning plus corrections, no video
+            segs = [StreamSegment(a, b - a, pose_bytes, header, None, None,
+                                  _vertex_corrections(fr, box, a, b) if box.tau is not None else None)
+                    for (a, b), (pose_bytes, header) in zip(bounds, coded, strict=True)]
+            return sum(len(g.fix_bytes or b"") for g in segs), segs
         scales = _scales(fr, s, box, k, use_dt)
         segs, nbytes = [], 0
         for (a, b), (pose_bytes, header) in zip(bounds, coded, strict=True):
@@ -192,7 +215,7 @@ def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, r
             nbytes += len(video) + (len(fix) if fix is not None else 0)
         return nbytes, segs
 
-    cands = _candidates(s, box)
+    cands = _candidates(s, box) if rest.domain == "gim" else [(False, None)]
     search = None
     if len(cands) > 1:
         search, best = {}, None
@@ -207,5 +230,6 @@ def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, r
     common = {key: v for key, v in coded[0][1].items() if key in ("mode", "bits", "bones", "centers")}
     fix_info = None if box.tau is None else {
         "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
-        "domain": "vertex" if rest.Mv is not None else "texel", "prediction": "previous-frame"}
+        "domain": "vertex" if rest.Mv is not None or rest.domain == "vertices" else "texel",
+        "prediction": "previous-frame"}
     return StreamStage(segs, common, fix_info, quality, bool(use_dt), search, time.perf_counter() - t0)

@@ -142,7 +142,7 @@ def test_purely_skinned_synthetic_is_exact_up_to_quantization(twist, tmp_path):
     # a constant DT stream decodes to exactly the skinning
     out2 = tmp_path / "twist_nodt.sgim"
     encode_animation(anim, out2, width=48, skinning="lbs", dt=False, connectivity="original",
-                     max_texel_error=None)
+                     max_texel_error=None, rest_domain="gim")
     with Decoder(out2) as dec:
         Y2 = np.stack(list(dec.frames()))
     assert np.abs(Y2 - Ys).max() < 1e-5 * diag
@@ -230,7 +230,7 @@ def test_target_error_bounds_every_texel(twist, tmp_path):
     out = tmp_path / "twist_target.sgim"
     target = 0.05  # percent of the diagonal, far below what svtav1 gives on its own
     s = encode_animation(anim, out, width=48, skinning="orcs", target_error=target,
-                         connectivity="original")
+                         connectivity="original", rest_domain="gim")
     # five qualities and the stream without DT video; the cheapest wins
     search = s["quality_search"]
     assert len(search) == 6 and "no_dt" in search

@@ -16,7 +16,7 @@ from skingim.cli import main
 from skingim.codec.decoder import Decoder
 from skingim.codec.encoder import encode_animation
 from skingim.codec.faces import canonical_faces
-from skingim.codec.settings import EncodeSettings
+from skingim.codec.settings import EncodeSettings, vertex_bits
 from skingim.codec.stages.rest import POSITION_SHARE, Box, vertex_position_bits
 from skingim.codec.vertex_weights import quantize_vertex_weights
 from skingim.container import ContainerReader
@@ -69,7 +69,7 @@ def test_given_skeleton_within_bound(twist, tmp_path, skinning, centers):
     out = tmp_path / "t.sgim"
     s = encode_animation(twist, out, skinning=skinning, centers=centers, max_texel_error=0.1,
                          weight_bits=10)
-    assert s["rest_domain"] == "vertices" and s["width"] is None
+    assert s["rest_domain"] == "vertices" and s["width"] == 0 and s["codec"] is None
     tau = 0.1 / 100 * np.linalg.norm(twist.P.max(axis=1) - twist.P.min(axis=1), axis=1).min()
     with Decoder(out) as d:
         assert ("centers" in d.header.members) == (skinning == "orcs" and centers == "texture")
@@ -108,6 +108,18 @@ def test_position_bits_rule_closed_form():
         err = np.sqrt(3) / 2 * 2.0 / ((1 << np.arange(8, 17)) - 1)
         want = 8 + int(np.flatnonzero(err <= POSITION_SHARE * tau)[0])
         assert q == want
+
+
+def test_vertex_bits_follow_the_threshold():
+    """Weights round(6 + log2(0.3 / t)), poses round(10 + 0.6 log2(0.3 / t)) (clamped); 8 and 12
+    without corrections; the geometry image keeps 12-bit poses."""
+    assert [vertex_bits(t) for t in (0.5, 0.3, 0.1, 0.03, 0.001)] == [(6, 10), (6, 10), (8, 11), (9, 12),
+                                                                      (12, 15)]
+    assert vertex_bits(None) == (8, 12)
+    s = EncodeSettings(target_error=0.1)
+    assert (s.resolved_weight_bits(), s.resolved_pose_bits(True), s.resolved_pose_bits(False)) == (8, 11, 12)
+    s = EncodeSettings(target_error=0.1, weight_bits=7, pose_bits=9)
+    assert (s.resolved_weight_bits(), s.resolved_pose_bits(True), s.resolved_pose_bits(False)) == (7, 9, 9)
 
 
 def test_weights_quantized_to_exact_sums():

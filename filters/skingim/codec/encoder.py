@@ -65,7 +65,7 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
                                manifest.video.fps)
     gi = rest.gi
     summary.update({
-        "width": None if gi is None else gi.width, "height": None if gi is None else gi.height,
+        "width": 0 if gi is None else gi.width, "height": 0 if gi is None else gi.height,
         "bones": sk.skel.n_bones, "codec": s.codec if gi is not None else None,
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
         "rest_domain": rest.domain, "texels": 0 if rest.lin is None else len(rest.lin),

@@ -10,8 +10,10 @@ Optional numeric options take ``None`` in Python; on the command line and in the
 
 Defaults are the ones measured best over the shared data (evaluation/bench_codec.py, figures in
 README.md): the decomposition's 48 bones with LBS (its DT costs fewer bytes than ORCS's once
-corrected, and it needs no centers texture), 12-bit rest positions and poses (the corrections
-absorb the quantization), connectivity "original", corrections above 0.3 % of each frame's
+corrected, and it needs no centers texture), connectivity "original" with the rest package on the
+input's vertices (rest domain "vertices": no DT video; rest position, weight and pose bits follow
+the correction threshold, `vertex_bits`), 12-bit rest positions and poses in the geometry image
+(the corrections absorb the quantization), corrections above 0.3 % of each frame's
 diagonal, svtav1 at crf 55 and the DT video only where it costs less than the corrections it saves.
 """
 
@@ -30,7 +32,7 @@ from skingim.errors import SkingimError
 from skingim.video import CODECS, DEFAULT_CODEC
 
 __all__ = ["EncodeSettings", "Option", "auto_width", "options", "cli_arguments", "range_text",
-           "DEFAULT_QUALITY", "GIM_POSITION_BITS", "DEFAULT_WEIGHT_BITS",
+           "DEFAULT_QUALITY", "GIM_POSITION_BITS", "GIM_POSE_BITS", "vertex_bits",
            "REFERENCE_VERTICES", "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
 
 # The automatic width scales with the square root of the vertex count from one reference: the
@@ -44,7 +46,7 @@ DECOMPOSE_VERTEX_FRAMES = 1_200_000
 # the video quality when neither a quality nor a target error is given (other codecs: their own)
 DEFAULT_QUALITY = {"svtav1": 55}
 GIM_POSITION_BITS = 12  # rest positions in the geometry image (the DT and corrections absorb the rest)
-DEFAULT_WEIGHT_BITS = 8  # quantized vertex weights, rest domain "vertices"
+GIM_POSE_BITS = 12  # poses with the geometry image
 
 
 def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
@@ -54,6 +56,22 @@ def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
     w = REFERENCE_WIDTH * np.sqrt(max(int(n_vertices), 1) / REFERENCE_VERTICES)
     w *= 0.5 if connectivity == "original" else 1.0
     return int(min(512, max(64, 16 * np.ceil(w / 16.0))))
+
+
+# Rest domain "vertices": the bits the encoder picks from the correction threshold t (percent), fitted
+# on horse_gallop and elastic_cow at t = 0.3, 0.1, 0.03 (the smallest total of rest members and the
+# corrections they cause, evaluation in README.md): weights round(6 + log2(0.3 / t)) and poses
+# round(10 + 0.6 log2(0.3 / t)), clamped to the options' ranges; the rest positions' error share of
+# t is `skingim.codec.stages.rest.POSITION_SHARE`. Without corrections: 8 and 12 bits.
+VERTEX_BITS_REFERENCE = 0.3
+
+
+def vertex_bits(threshold_pct: float | None) -> tuple[int, int]:
+    """(weight bits, pose bits) of rest domain "vertices" for a correction threshold in percent."""
+    if threshold_pct is None or not threshold_pct > 0:
+        return 8, 12
+    octaves = float(np.log2(VERTEX_BITS_REFERENCE / float(threshold_pct)))
+    return (int(np.clip(np.rint(6 + octaves), 6, 12)), int(np.clip(np.rint(10 + 0.6 * octaves), 10, 16)))
 
 
 def range_text(lo: float | None, hi: float | None) -> str:
@@ -155,8 +173,8 @@ class EncodeSettings:
         advanced=True)
     weight_bits: int | None = _opt(
         None, "Weight bits",
-        "rest domain vertices: bits of the quantized vertex weights; 0: automatic "
-        f"({DEFAULT_WEIGHT_BITS})", "int", 4, 16, off=0, advanced=True)
+        "rest domain vertices: bits of the quantized vertex weights; 0: automatic (from the "
+        "correction threshold: `vertex_bits`)", "int", 4, 16, off=0, advanced=True)
     map_bits: int | None = _opt(None, "Skinning map bits",
                                 "bits of the skinning maps, 8 or 16; 0: 8 when the bones fit",
                                 "int", 8, 16, off=0, advanced=True)
@@ -165,8 +183,11 @@ class EncodeSettings:
         "closed-loop corrections for output vertices (texels with connectivity gim) whose decoded "
         "error exceeds this, percent of the smallest frame's bbox diagonal; 0: no corrections",
         "percent", 0, 100, off=0)
-    pose_bits: int = _opt(12, "Pose bits", "bits per quantized quaternion component and translation",
-                          "int", 8, 16, advanced=True)
+    pose_bits: int | None = _opt(
+        None, "Pose bits",
+        "bits per quantized quaternion component and translation; 0: automatic (12 with the geometry "
+        "image; on the vertices, from the correction threshold: `vertex_bits`)", "int", 8, 16, off=0,
+        advanced=True)
     weight_threshold: float = _opt(0.0, "Weight threshold",
                                    "texel influences below it are dropped (0: keep 4)", "float", 0.0, 0.5,
                                    advanced=True)
@@ -258,6 +279,17 @@ class EncodeSettings:
     def gim_position_bits(self) -> int:
         """Bits of the geometry image's rest positions (the given ones, else GIM_POSITION_BITS)."""
         return int(self.position_bits) if self.position_bits is not None else GIM_POSITION_BITS
+
+    def resolved_pose_bits(self, vertex_domain: bool) -> int:
+        """Bits of the poses: the given ones, else GIM_POSE_BITS in the geometry image and
+        `vertex_bits` on the vertices."""
+        if self.pose_bits is not None:
+            return int(self.pose_bits)
+        return vertex_bits(self.threshold_pct)[1] if vertex_domain else GIM_POSE_BITS
+
+    def resolved_weight_bits(self) -> int:
+        """Bits of the vertex weights: the given ones, else `vertex_bits`."""
+        return int(self.weight_bits) if self.weight_bits is not None else vertex_bits(self.threshold_pct)[0]
 
     def default_quality(self) -> int | None:
         return self.quality if self.quality is not None else DEFAULT_QUALITY.get(self.codec)

@@ -80,7 +80,7 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
             out["skinning_only_kg_error"] = kg_error(A, np.stack(skin))
         out.update(rates)
         gi = d.gim  # None with rest domain "vertices" (no geometry image, no video)
-        out.update({"width": None if gi is None else gi.width, "height": None if gi is None else gi.height,
+        out.update({"width": 0 if gi is None else gi.width, "height": 0 if gi is None else gi.height,
                     "bones": d.skinner.b, "codec": d.video.get("codec"), "connectivity": d.connectivity,
                     "rest_domain": d.header.rest_domain})
         out["per_frame"] = per_frame

@@ -34,7 +34,7 @@ from skingim.codec.maps import encode_map
 from skingim.codec.mask import encode_mask
 from skingim.codec.rest_mesh import decode_rest_mesh, encode_rest_mesh
 from skingim.codec.seam import encode_seam
-from skingim.codec.settings import DEFAULT_WEIGHT_BITS, EncodeSettings, auto_width
+from skingim.codec.settings import EncodeSettings, auto_width
 from skingim.codec.stages.skeleton import SkeletonStage
 from skingim.codec.stages.vertex_fit import original_vertex_map
 from skingim.codec.texture import encode_texture, requantize16, split_texels
@@ -55,8 +55,9 @@ from skingim.skinning.texel import TexelSkinner
 __all__ = ["Box", "RestStage", "quantization_box", "rest_stage", "vertex_position_bits"]
 
 # rest domain "vertices": the rest positions' largest quantization error, share of the correction
-# threshold (`vertex_position_bits`), and the bits without corrections
-POSITION_SHARE = 0.1
+# threshold (`vertex_position_bits`; the smallest total on horse_gallop and elastic_cow at 0.3, 0.1
+# and 0.03 %, see `skingim.codec.settings.vertex_bits`), and the bits without corrections
+POSITION_SHARE = 0.5
 UNBOUNDED_POSITION_BITS = 14
 ERROR_FRAMES = 8  # frames (with the rest) over which the geometry image pins badly resampled vertices
 FIT_FRAMES = 16  # frames the vertex map is fitted over
@@ -178,7 +179,7 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     X, _, _ = decode_rest_mesh(mesh, n, len(F))
     report(2, 4, "vertex weights")
     K = min(MAX_INFLUENCES, b)
-    wb = int(s.weight_bits or DEFAULT_WEIGHT_BITS)
+    wb = s.resolved_weight_bits()
     Wv = np.asarray(sk.skel.W, dtype=np.float64)
     weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb)
     idx, w = decode_vertex_weights(weights, n, K, b, wb, order)

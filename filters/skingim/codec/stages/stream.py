@@ -195,7 +195,8 @@ def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, r
     k = anim.n_frames
     fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
     bounds = segment_bounds(k, s.segment_frames(fps, k))
-    coded, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64), s.pose_bits, bounds)
+    coded, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64),
+                                   s.resolved_pose_bits(rest.domain == "vertices"), bounds)
     fr = _Frames(anim, rest, Rd, Td, qd)
 
     def encode(use_dt: bool, q):

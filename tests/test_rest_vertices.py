@@ -155,3 +155,27 @@ def test_decoder_refuses_inconsistent_vertex_manifests(twist, tmp_path):
                         ({"original": {**m["original"], "mesh": "ply"}}, "unknown rest mesh encoding")]:
         with pytest.raises(FormatError, match=msg):
             Manifest.from_json(json.loads(json.dumps({**m, **change})), "x.sgim")
+
+
+def test_meshes_draco_does_not_keep_are_refused():
+    """A bowtie (a vertex shared by two fans) is split by Draco: the mesh member refuses it."""
+    from skingim.codec.rest_mesh import encode_rest_mesh
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0.5]], dtype=np.float64)
+    with pytest.raises(ValueError, match="Draco does not keep"):
+        encode_rest_mesh(V, np.array([[0, 1, 2], [0, 3, 4]]), 10, V.min(axis=0), np.ptp(V, axis=0))
+
+
+@pytest.mark.slow
+def test_auto_falls_back_to_the_geometry_image(datasets, tmp_path):
+    from skingim.decompose import DecomposeParams
+    from skingim.io import load_animation
+
+    a = load_animation(datasets / "sydney_md2" / "sydney.md2")  # 10 non-manifold edges
+    anim = Animation(P=a.P[:3].copy(), F=a.F, fps=a.fps)
+    kw = dict(decompose_params=DecomposeParams(bones=4, iterations=2), width=48)
+    with pytest.raises(SkingimError, match="rest domain 'vertices': Draco does not keep"):
+        encode_animation(anim, tmp_path / "v.sgim", rest_domain="vertices", **kw)
+    assert not (tmp_path / "v.sgim").exists()
+    s = encode_animation(anim, tmp_path / "a.sgim", **kw)
+    assert s["rest_domain"] == "gim" and s["connectivity"] == "original"

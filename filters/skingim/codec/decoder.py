@@ -15,6 +15,11 @@ texels t_jc (the ``vertex_map`` member), and the corrections apply to the output
 Seam texels are single texels shared by both charts of a seam, so every seam vertex decodes to one
 position whatever the lossy video does to it.
 
+Rest domain "vertices" (the default with connectivity "original"): the rest package is the input's
+rest mesh (``mesh``, Draco), its vertex weights (``weights``) and, with ORCS, centers (``centers``,
+or recomputed); the same skinner runs on the n input vertices and the corrections are added:
+v_kj = skin_j(pose_k) [+ c_kj]. There is no video, no DT scales and no vertex map.
+
 The stream is read segment by segment (`segment`): each segment's poses, scales and corrections
 are decoded when its first frame is asked for and only the current segment is kept, and its video
 is decoded from its own key frame, so `frames(start, stop)` reads the rest package and the segments

@@ -14,7 +14,8 @@ let dracoPromise = null;
 /** Time of the Draco decode and of loading its module (once per page), for the measurements. */
 export const dracoStats = { ms: 0, loadMs: 0 };
 
-function draco() {
+/** The vendored Draco decoder module (loaded once per page). */
+export function draco() {
   if (!dracoPromise) {
     dracoPromise = (async () => {
       const t0 = performance.now();

@@ -19,6 +19,7 @@ import { lookAt, multiply, perspective } from './mat4.js';
 import { decodePoses } from './poses.js';
 import { Renderer } from './renderer.js';
 import { Source } from './source.js';
+import { readVertexRestPackage } from './vertices.js';
 import { checkCodec, DTVideo } from './video.js';
 
 const $ = (id) => document.getElementById(id);
@@ -218,6 +219,11 @@ class Player {
     }
     const conn = m.connectivity || 'gim';
     if (!['gim', 'original'].includes(conn)) throw new FormatError(`unknown connectivity ${conn}`);
+    const rd = m.rest_domain ?? 'gim';
+    if (!['gim', 'vertices'].includes(rd)) throw new FormatError(`unknown rest domain ${rd}`);
+    if (rd === 'vertices' && conn !== 'original') throw new FormatError('a vertex-domain rest package needs connectivity original');
+    if (rd === 'vertices' && m.dt !== false) throw new FormatError('a vertex-domain rest package has no DT video, but the manifest asks for one');
+    this.restDomain = rd;
     const F = +get(m, 'segments', 'frames'), n = +get(m, 'segments', 'count'), k = +get(m, 'video', 'frames');
     if (!(F >= 1) || n !== Math.ceil(k / F)) throw new FormatError(`manifest segments (${n} of ${F} frames) do not cover the ${k} frames`);
     this.useDT = m.dt !== false;
@@ -232,33 +238,40 @@ class Player {
       this.checkManifest(m);
       this.k = +m.video.frames;
       this.segFrames = +m.segments.frames;
-      const rest = await readRestPackage(this.cs.restMembers, m);
       const b = +get(m, 'skeleton', 'bones');
-      const idx = decodeIsm(rest.ismPlanes, rest.mapBits);
-      for (let i = 0; i < idx.length; i++) if (idx[i] >= b) throw new FormatError('index skinning map refers to a bone beyond the skeleton');
-      checkWsm(rest.wsmPlanes, rest.mapBits);
-      if (m.skinning.method === 'orcs' && !rest.cor) throw new FormatError('the centers-of-rotation texture is missing');
       const conn = m.connectivity || 'gim';
-      let mesh;
-      if (conn === 'original') {
-        const o = get(m, 'original');
-        const n = +o.vertices;
-        const { faces, order } = await decodeFaces(this.cs.restMembers.get('faces'), String(o.face_encoding), n, +o.faces);
-        const vm = await decodeVertexMap(this.cs.restMembers.get('vertex_map'), n, rest.valid, order);
-        mesh = { texels: vm.texels, bary: vm.bary, faces, original: true };
+      let rest, mesh;
+      if (this.restDomain === 'vertices') {
+        // the input mesh itself: rest positions, faces and influences per vertex (no textures)
+        rest = await readVertexRestPackage(this.cs.restMembers, m);
+        mesh = { n: rest.n, faces: rest.faces, original: true };
       } else {
-        const nv = rest.lin.length;
-        const texels = new Int32Array(3 * nv);
-        const bary = new Float32Array(3 * nv);
-        for (let i = 0; i < nv; i++) { texels.fill(rest.lin[i], 3 * i, 3 * i + 3); bary[3 * i] = 1; }
-        mesh = { texels, bary, faces: gimFaces(rest), original: false };
+        rest = await readRestPackage(this.cs.restMembers, m);
+        const idx = decodeIsm(rest.ismPlanes, rest.mapBits);
+        for (let i = 0; i < idx.length; i++) if (idx[i] >= b) throw new FormatError('index skinning map refers to a bone beyond the skeleton');
+        checkWsm(rest.wsmPlanes, rest.mapBits);
+        if (m.skinning.method === 'orcs' && !rest.cor) throw new FormatError('the centers-of-rotation texture is missing');
+        if (conn === 'original') {
+          const o = get(m, 'original');
+          const n = +o.vertices;
+          const { faces, order } = await decodeFaces(this.cs.restMembers.get('faces'), String(o.face_encoding), n, +o.faces);
+          const vm = await decodeVertexMap(this.cs.restMembers.get('vertex_map'), n, rest.valid, order);
+          mesh = { n, texels: vm.texels, bary: vm.bary, faces, original: true };
+        } else {
+          const nv = rest.lin.length;
+          const texels = new Int32Array(3 * nv);
+          const bary = new Float32Array(3 * nv);
+          for (let i = 0; i < nv; i++) { texels.fill(rest.lin[i], 3 * i, 3 * i + 3); bary[3 * i] = 1; }
+          mesh = { n: nv, texels, bary, faces: gimFaces(rest), original: false };
+        }
       }
       this.rest = rest;
       this.mesh = mesh;
       this.bones = b;
-      this.nOut = mesh.texels.length / 3;
+      this.nOut = mesh.n;
       const fx = m.stream.dt_fix;
       if (fx && !['texel', 'vertex'].includes(fx.domain || 'texel')) throw new FormatError(`unknown correction domain ${fx.domain}`);
+      if (fx && this.restDomain === 'vertices' && fx.domain !== 'vertex') throw new FormatError('a vertex-domain rest package needs vertex-domain corrections');
       if (fx && !['none', 'previous-frame'].includes(fx.prediction || 'none')) throw new FormatError(`unknown correction prediction ${fx.prediction}`);
       const v = this.useDT ? new DTVideo(m.video.codec, m.video.shape, 0) : null;
       const ts = performance.now();
@@ -376,9 +389,12 @@ class Player {
     const ph = { ...(head.poses || {}), ...common };
     if (ph.frames !== frames || ph.bones !== this.bones) throw new FormatError(`segment ${i} poses are ${ph.frames} frames of ${ph.bones} bones, expected ${frames} of ${this.bones}`);
     const poses = await decodePoses(sm(get(m, 'stream', 'poses', 'member')), ph);
-    const sc = sm(get(m, 'stream', 'dt_scales', 'member'));
-    if (sc.length !== 12 * frames) throw new FormatError(`dt_scales holds ${sc.length} bytes, expected ${12 * frames}`);
-    const scales = new Float32Array(sc.buffer.slice(sc.byteOffset, sc.byteOffset + sc.length));
+    let scales = new Float32Array(3 * frames); // rest domain "vertices": no DT, no scales
+    if (this.useDT || m.stream.dt_scales) {
+      const sc = sm(get(m, 'stream', 'dt_scales', 'member'));
+      if (sc.length !== 12 * frames) throw new FormatError(`dt_scales holds ${sc.length} bytes, expected ${12 * frames}`);
+      scales = new Float32Array(sc.buffer.slice(sc.byteOffset, sc.byteOffset + sc.length));
+    }
     let fixes = null;
     const fx = m.stream.dt_fix;
     if (fx) {
@@ -414,7 +430,7 @@ class Player {
     $('wire').disabled = false;
     Object.assign(this.api.stats, {
       frames: this.k, fps_file: this.fps, vertices: this.nOut, triangles: this.mesh.faces.length / 3,
-      connectivity: m.connectivity || 'gim', skinning: m.skinning.method, dt: this.useDT,
+      connectivity: m.connectivity || 'gim', restDomain: this.restDomain, skinning: m.skinning.method, dt: this.useDT,
       codec: this.useDT ? m.video.codec : null, webgl: this.renderer.gl.getParameter(this.renderer.gl.VERSION),
       segments: +m.segments.count, segmentFrames: this.segFrames,
     });

@@ -69,26 +69,30 @@ export class Renderer {
   }
 
   /**
-   * Upload what never changes. `rest` from decoder.readRestPackage; `mesh` {texels (3 per vertex),
-   * bary (3 per vertex), faces, original}; `anim` {method, bones, video {pw, ph, maxValue} or null,
-   * fix {domain} or null}.
+   * Upload what never changes. `rest` from decoder.readRestPackage (texels) or
+   * vertices.readVertexRestPackage (`domain` "vertices": rest, bones, weights, centers per input
+   * vertex); `mesh` {n output vertices, faces, and for texels: texels (3 per vertex), bary (3 per
+   * vertex), original}; `anim` {method, bones, video {pw, ph, maxValue} or null, fix {domain} or null}.
    */
   setup(rest, mesh, anim) {
     const gl = this.gl;
-    const { W, H } = rest;
+    const vertices = rest.domain === 'vertices';
+    const W = vertices ? 1 : rest.W, H = vertices ? 1 : rest.H;
     this.rest = rest;
     this.mesh = mesh;
     this.anim = anim;
     const u16 = (data) => texture(gl, gl.RGBA16UI, gl.RGBA_INTEGER, gl.UNSIGNED_SHORT, W, H, data);
+    const none = () => u16(new Uint16Array(W * H * 4));
     this.tex = {
-      mcgim: u16(rest.Q), ism: u16(rest.ism), wsm: u16(rest.wsm), cor: u16(rest.cor || new Uint16Array(W * H * 4)),
+      mcgim: vertices ? none() : u16(rest.Q), ism: vertices ? none() : u16(rest.ism),
+      wsm: vertices ? none() : u16(rest.wsm), cor: vertices || !rest.cor ? none() : u16(rest.cor),
       pose: texture(gl, gl.RGBA32F, gl.RGBA, gl.FLOAT, 4 * anim.bones, 1, null),
       dt: anim.video
         ? texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, anim.video.pw, 3 * anim.video.ph, null)
         : texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, 1, 1, new Uint16Array(1)),
     };
     // correction target: W x H texels (texel domain) or fixW x ceil(n / fixW) (vertex domain)
-    const nOut = mesh.texels.length / 3;
+    const nOut = mesh.n;
     this.nOut = nOut;
     if (anim.fix) {
       this.fixW = anim.fix.domain === 'texel' ? W : Math.min(4096, nOut);
@@ -105,19 +109,35 @@ export class Renderer {
     gl.clearColor(0, 0, 0, 0);
     gl.clear(gl.COLOR_BUFFER_BIT);
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    // vertex arrays
-    this.vao = gl.createVertexArray();
-    gl.bindVertexArray(this.vao);
-    const buf = (data, loc, size, isInt) => {
+    // vertex attributes: texel references (geometry image) or the vertex's own rest data
+    const arrays = vertices
+      ? [['a_rest', rest.rest, 3, false], ['a_bones', rest.bones, 4, true], ['a_weights', rest.weights, 4, false]]
+        .concat(rest.centers ? [['a_center', rest.centers, 3, false]] : [])
+      : [['a_texel', mesh.texels, 3, true], ['a_bary', mesh.bary, 3, false]];
+    const buffers = arrays.map(([name, data, size, isInt]) => {
       const b = gl.createBuffer();
       gl.bindBuffer(gl.ARRAY_BUFFER, b);
       gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
-      gl.enableVertexAttribArray(loc);
-      if (isInt) gl.vertexAttribIPointer(loc, size, gl.INT, 0, 0);
-      else gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
+      return { loc: gl.getAttribLocation(this.prog, name), b, size, isInt };
+    });
+    const bindArrays = () => {
+      for (const { loc, b, size, isInt } of buffers) {
+        if (loc < 0) continue;
+        gl.bindBuffer(gl.ARRAY_BUFFER, b);
+        gl.enableVertexAttribArray(loc);
+        if (isInt) gl.vertexAttribIPointer(loc, size, gl.INT, 0, 0);
+        else gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
+      }
     };
-    buf(mesh.texels, gl.getAttribLocation(this.prog, 'a_texel'), 3, true);
-    buf(mesh.bary, gl.getAttribLocation(this.prog, 'a_bary'), 3, false);
+    // the integer attributes not fed from an array need an integer current value (WebGL2 checks
+    // the type at draw time)
+    for (const name of ['a_texel', 'a_bones']) {
+      const loc = gl.getAttribLocation(this.prog, name);
+      if (loc >= 0 && !arrays.some((a) => a[0] === name)) gl.vertexAttribI4i(loc, 0, 0, 0, 0);
+    }
+    this.vao = gl.createVertexArray();
+    gl.bindVertexArray(this.vao);
+    bindArrays();
     this.triBuf = gl.createBuffer();
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf);
     gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, mesh.faces, gl.STATIC_DRAW);
@@ -125,8 +145,7 @@ export class Renderer {
     gl.bindVertexArray(null);
     this.lineVao = gl.createVertexArray();
     gl.bindVertexArray(this.lineVao);
-    buf(mesh.texels, gl.getAttribLocation(this.prog, 'a_texel'), 3, true);
-    buf(mesh.bary, gl.getAttribLocation(this.prog, 'a_bary'), 3, false);
+    bindArrays();
     const E = edges(mesh.faces);
     const eb = gl.createBuffer();
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, eb);
@@ -166,7 +185,7 @@ export class Renderer {
     gl.useProgram(this.prog);
     const L = this.loc;
     gl.uniform1i(L.u_W, W);
-    gl.uniform1i(L.u_mapBits, rest.mapBits);
+    gl.uniform1i(L.u_mapBits, vertices ? 8 : rest.mapBits);
     gl.uniform1i(L.u_method, METHODS[anim.method]);
     gl.uniform1i(L.u_useDT, anim.video ? 1 : 0);
     gl.uniform1i(L.u_dtPH, anim.video ? anim.video.ph : 0);
@@ -174,6 +193,7 @@ export class Renderer {
     gl.uniform1i(L.u_fixDomain, anim.fix ? (anim.fix.domain === 'texel' ? 1 : 2) : 0);
     gl.uniform1i(L.u_fixW, this.fixW);
     gl.uniform1i(L.u_original, mesh.original ? 1 : 0);
+    gl.uniform1i(L.u_restDomain, vertices ? 1 : 0);
     gl.uniform3fv(L.u_offset, rest.offset);
     gl.uniform3fv(L.u_size, rest.size);
     const units = ['mcgim', 'ism', 'wsm', 'cor', 'dt', 'pose', 'fix'];

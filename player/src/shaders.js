@@ -2,8 +2,11 @@
 // (MCGIM) skinned by its 4 bones (ISM / WSM, LBS / DQS / ORCS with the centers texture), plus the
 // frame's DT value (D - 0.5) * 2 s_k, plus its closed-loop correction; an output vertex of
 // connectivity "original" is the fixed combination of three such texels (vertex map), plus its
-// own correction. The same program draws the mesh and, with transform feedback, reads back the
-// positions it computed (v_pos) for the tests.
+// own correction. With the vertex-domain rest package ("rest_domain": "vertices") there are no
+// texels: each input vertex carries its rest position, 4 bones and weights (and ORCS center) as
+// vertex attributes and is skinned by the same kernels, plus its correction. The same program
+// draws the mesh and, with transform feedback, reads back the positions it computed (v_pos) for
+// the tests.
 
 import { MAPS_GLSL } from './maps.js';
 
@@ -29,12 +32,17 @@ uniform vec3 u_dtScale;       // s_k of the frame
 uniform int u_fixDomain;      // 0 none, 1 texel, 2 vertex
 uniform int u_fixW;
 uniform int u_original;       // 1: three texels and coefficients per vertex
+uniform int u_restDomain;     // 0: texels (geometry image), 1: the input's vertices (attributes)
 uniform vec3 u_offset;
 uniform vec3 u_size;
 uniform mat4 u_mvp;
 
 in ivec3 a_texel;             // linear texel indices y * W + x
 in vec3 a_bary;
+in vec3 a_rest;               // rest_domain "vertices": rest position,
+in ivec4 a_bones;             // bone indices,
+in vec4 a_weights;            // weights (sum one)
+in vec3 a_center;             // and ORCS center of the vertex
 
 out vec3 v_pos;
 ${MAPS_GLSL}
@@ -57,15 +65,11 @@ vec3 blendAffine(ivec4 idx, vec4 w, vec3 X) {
   return vec3(dot(r0.xyz, X) + r0.w, dot(r1.xyz, X) + r1.w, dot(r2.xyz, X) + r2.w);
 }
 
-vec3 texelPosition(int t) {
-  ivec2 p = ivec2(t % u_W, t / u_W);
-  vec3 X = vec3(texelFetch(u_mcgim, p, 0).rgb) / 65535.0 * u_size + u_offset;
-  ivec4 idx = ismIndices(texelFetch(u_ism, p, 0));
-  vec4 w = wsmWeights(texelFetch(u_wsm, p, 0));
-  vec3 s;
-  if (u_method == 0) {
-    s = blendAffine(idx, w, X);
-  } else if (u_method == 1) {
+// skinned rest position X with bones idx, weights w (and ORCS center C); ref is the slot whose
+// bone quaternion sets the ORCS hemisphere (the dominant bone)
+vec3 skin(vec3 X, ivec4 idx, vec4 w, vec3 C, int ref) {
+  if (u_method == 0) return blendAffine(idx, w, X);
+  if (u_method == 1) {
     int dom = 0;                       // the dominant (largest-weight) bone sets the hemisphere
     for (int i = 1; i < 4; i++) if (w[i] > w[dom]) dom = i;
     vec4 qd = poseRow(idx[dom], 3);
@@ -82,18 +86,25 @@ vec3 texelPosition(int t) {
     b0 /= n;
     be /= n;
     vec4 c = vec4(b0.x, -b0.yzw);
-    s = qrot(b0, X) + 2.0 * qmul(be, c).yzw;
-  } else {
-    vec3 C = vec3(texelFetch(u_cor, p, 0).rgb) / 65535.0 * u_size + u_offset;
-    vec4 q0 = poseRow(idx[0], 3);
-    vec4 qb = vec4(0.0);
-    for (int i = 0; i < 4; i++) {
-      vec4 q = poseRow(idx[i], 3);
-      qb += (dot(q, q0) < 0.0 ? -w[i] : w[i]) * q;
-    }
-    qb /= max(length(qb), 1e-30);
-    s = qrot(qb, X - C) + blendAffine(idx, w, C);
+    return qrot(b0, X) + 2.0 * qmul(be, c).yzw;
   }
+  vec4 q0 = poseRow(idx[ref], 3);
+  vec4 qb = vec4(0.0);
+  for (int i = 0; i < 4; i++) {
+    vec4 q = poseRow(idx[i], 3);
+    qb += (dot(q, q0) < 0.0 ? -w[i] : w[i]) * q;
+  }
+  qb /= max(length(qb), 1e-30);
+  return qrot(qb, X - C) + blendAffine(idx, w, C);
+}
+
+vec3 texelPosition(int t) {
+  ivec2 p = ivec2(t % u_W, t / u_W);
+  vec3 X = vec3(texelFetch(u_mcgim, p, 0).rgb) / 65535.0 * u_size + u_offset;
+  ivec4 idx = ismIndices(texelFetch(u_ism, p, 0));
+  vec4 w = wsmWeights(texelFetch(u_wsm, p, 0));
+  vec3 C = u_method == 2 ? vec3(texelFetch(u_cor, p, 0).rgb) / 65535.0 * u_size + u_offset : vec3(0.0);
+  vec3 s = skin(X, idx, w, C, 0);   // the WSM stores the largest weight in slot 0
   if (u_useDT == 1) {
     vec3 D = vec3(float(texelFetch(u_dt, ivec2(p.x, p.y), 0).r),
                   float(texelFetch(u_dt, ivec2(p.x, p.y + u_dtPH), 0).r),
@@ -106,7 +117,11 @@ vec3 texelPosition(int t) {
 
 void main() {
   vec3 P;
-  if (u_original == 1) {
+  if (u_restDomain == 1) {
+    int dom = 0;                       // slots are in bone order here: find the dominant one
+    for (int i = 1; i < 4; i++) if (a_weights[i] > a_weights[dom]) dom = i;
+    P = skin(a_rest, a_bones, a_weights, a_center, dom);
+  } else if (u_original == 1) {
     P = a_bary.x * texelPosition(a_texel.x);
     if (a_bary.y != 0.0) P += a_bary.y * texelPosition(a_texel.y);
     if (a_bary.z != 0.0) P += a_bary.z * texelPosition(a_texel.z);

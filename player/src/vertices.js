@@ -1,0 +1,168 @@
+// The vertex-domain rest package ("rest_domain": "vertices", connectivity "original"): the input
+// mesh itself, its rest positions and faces in one Draco mesh (`mesh`, each Draco vertex carrying
+// its input index as a generic uint32 attribute), its skinning influences (`weights`) and, with
+// ORCS, its centers of rotation (`centers`). Mirrors the Python decoder of these members; the
+// arrays come back in the input's vertex order, ready to upload as vertex attributes.
+
+import { fromBytePlanesZigzag, unxz } from './bytes.js';
+import { draco, dracoStats } from './connectivity.js';
+import { get } from './decoder.js';
+import { FormatError } from './errors.js';
+
+/**
+ * `mesh` member -> {rest: Float32Array (3n, input order), faces: Uint32Array (3m, input numbering),
+ * order: Int32Array (n): Draco vertex j is input vertex order[j] (the traversal order)}.
+ */
+export async function decodeVertexMesh(data, n, m) {
+  const D = await draco();
+  const t0 = performance.now();
+  const dec = new D.Decoder();
+  const buf = new D.DecoderBuffer();
+  const mesh = new D.Mesh();
+  const malloc = [];
+  const alloc = (nb) => { const p = D._malloc(nb); malloc.push(p); return p; };
+  try {
+    buf.Init(new Int8Array(data.buffer, data.byteOffset, data.byteLength), data.byteLength);
+    const st = dec.DecodeBufferToMesh(buf, mesh);
+    if (!st.ok() || mesh.ptr === 0) throw new FormatError(`mesh member is corrupt: ${st.error_msg()}`);
+    const np = mesh.num_points(), nf = mesh.num_faces();
+    if (np !== n || nf !== m) {
+      throw new FormatError(`mesh member holds ${np} vertices and ${nf} faces, the manifest ${n} and ${m}`);
+    }
+    const pid = dec.GetAttributeId(mesh, D.POSITION);
+    const gid = dec.GetAttributeId(mesh, D.GENERIC);
+    if (pid < 0 || gid < 0) throw new FormatError('mesh member lacks its positions or its input-index attribute');
+    const gattr = dec.GetAttribute(mesh, gid);
+    if (gattr.num_components() !== 1) throw new FormatError('mesh member: the input-index attribute is not one value per vertex');
+    let ptr = alloc(np * 12);
+    dec.GetAttributeDataArrayForAllPoints(mesh, dec.GetAttribute(mesh, pid), D.DT_FLOAT32, np * 12, ptr);
+    const P = new Float32Array(D.HEAPF32.buffer, ptr, np * 3).slice();
+    ptr = alloc(Math.max(4, np * 4));
+    dec.GetAttributeDataArrayForAllPoints(mesh, gattr, D.DT_UINT32, np * 4, ptr);
+    const idx = new Uint32Array(D.HEAPU32.buffer, ptr, np).slice();
+    ptr = alloc(Math.max(4, nf * 12));
+    dec.GetTrianglesUInt32Array(mesh, nf * 12, ptr);
+    const Fd = new Uint32Array(D.HEAPU32.buffer, ptr, nf * 3).slice();
+    const seen = new Uint8Array(n);
+    const order = new Int32Array(n);
+    const rest = new Float32Array(3 * n);
+    for (let j = 0; j < n; j++) {
+      const v = idx[j];
+      if (v >= n || seen[v]) throw new FormatError('mesh member: the input indices are not a permutation of the vertices');
+      seen[v] = 1;
+      order[j] = v;
+      rest[3 * v] = P[3 * j];
+      rest[3 * v + 1] = P[3 * j + 1];
+      rest[3 * v + 2] = P[3 * j + 2];
+    }
+    const faces = new Uint32Array(3 * nf);
+    for (let i = 0; i < 3 * nf; i++) {
+      if (Fd[i] >= n) throw new FormatError('mesh member refers to vertices outside the mesh');
+      faces[i] = order[Fd[i]];
+    }
+    dracoStats.ms = performance.now() - t0;
+    return { rest, faces, order };
+  } finally {
+    for (const p of malloc) D._free(p);
+    D.destroy(mesh);
+    D.destroy(buf);
+    D.destroy(dec);
+  }
+}
+
+/**
+ * `weights` member -> {bones: Int32Array (4n), weights: Float32Array (4n)}, input vertex order,
+ * four slots a vertex (slots beyond K: bone of the last slot, weight 0).
+ *
+ * Layout (traversal order): K planes of bone indices, then K-1 planes of b-bit quantized weights
+ * (the K-th is 2^b - 1 minus the others); each plane holds the differences from the previous
+ * vertex (the first from 0) mod 2^8 when its values fit a byte (bones <= 256, b <= 8), else mod
+ * 2^16 as a plane of high bytes then one of low bytes; the whole lzma'd.
+ */
+export async function decodeVertexWeights(data, order, K, bits, bones) {
+  const n = order.length;
+  if (!(K >= 1 && K <= 4) || !(bits >= 1 && bits <= 16) || !(bones >= 1)) {
+    throw new FormatError(`weights member: ${K} influences of ${bits} bits over ${bones} bones is not a valid layout`);
+  }
+  const wi = bones - 1 < 256 ? 1 : 2;
+  const L = 2 ** bits - 1;
+  const ww = L < 256 ? 1 : 2;
+  const raw = await unxz(data, 'weights member');
+  const need = n * (K * wi + (K - 1) * ww);
+  if (raw.length !== need) throw new FormatError(`weights member holds ${raw.length} bytes, expected ${need}`);
+  let pos = 0;
+  // one plane -> its values, traversal order (cumulative sum of the differences, mod 2^(8 width))
+  const plane = (width) => {
+    const out = new Int32Array(n);
+    const mask = width === 1 ? 255 : 65535;
+    let acc = 0;
+    for (let j = 0; j < n; j++) {
+      const d = width === 1 ? raw[pos + j] : (raw[pos + j] << 8) | raw[pos + n + j];
+      acc = (acc + d) & mask;
+      out[j] = acc;
+    }
+    pos += width * n;
+    return out;
+  };
+  const idx = [], q = [];
+  for (let s = 0; s < K; s++) idx.push(plane(wi));
+  for (let s = 0; s < K - 1; s++) q.push(plane(ww));
+  const outB = new Int32Array(4 * n);
+  const outW = new Float32Array(4 * n);
+  for (let j = 0; j < n; j++) {
+    let sum = 0;
+    for (let s = 0; s < K - 1; s++) sum += q[s][j];
+    if (sum > L) throw new FormatError(`weights member's weights do not sum to ${L}`);
+    const v = order[j];
+    for (let s = 0; s < 4; s++) {
+      const b = idx[Math.min(s, K - 1)][j];
+      if (b >= bones) throw new FormatError('weights member refers to a bone beyond the skeleton');
+      outB[4 * v + s] = b;
+      outW[4 * v + s] = s < K - 1 ? q[s][j] / L : s === K - 1 ? (L - sum) / L : 0;
+    }
+  }
+  return { bones: outB, weights: outW };
+}
+
+/**
+ * `centers` member (ORCS) -> Float32Array (3n) in input order: 16-bit positions in the
+ * quantization box, traversal order, per channel the zigzag differences along it as four byte
+ * planes (most significant first), lzma.
+ */
+export async function decodeVertexCenters(data, order, offset, size) {
+  const n = order.length;
+  const raw = await unxz(data, 'centers member');
+  if (raw.length !== 12 * n) throw new FormatError(`centers member holds ${raw.length} bytes, expected ${12 * n}`);
+  const p = fromBytePlanesZigzag(raw, 3, n);
+  const C = new Float32Array(3 * n);
+  for (let c = 0; c < 3; c++) {
+    let acc = 0;
+    for (let j = 0; j < n; j++) {
+      acc += p[c][j];
+      if (acc < 0 || acc > 65535) throw new FormatError('centers member holds values outside 16 bits');
+      C[3 * order[j] + c] = (acc / 65535) * size[c] + offset[c];
+    }
+  }
+  return C;
+}
+
+/** The whole vertex-domain rest package -> what Renderer.setup needs for its vertex path. */
+export async function readVertexRestPackage(members, m) {
+  const need = (name) => {
+    const d = members.get(name);
+    if (!d) throw new FormatError(`member ${name} is missing`);
+    return d;
+  };
+  const o = get(m, 'original');
+  if (o.mesh !== 'draco') throw new FormatError(`unknown mesh encoding ${o.mesh}`);
+  const n = +get(o, 'vertices'), nf = +get(o, 'faces');
+  const bones = +get(m, 'skeleton', 'bones');
+  const offset = get(m, 'model', 'offset').map(Number);
+  const size = [].concat(get(m, 'model', 'size')).map(Number);
+  while (size.length < 3) size.push(size[0]);
+  const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf);
+  const w = await decodeVertexWeights(need('weights'), order, +get(o, 'influences'), +get(o, 'weight_bits'), bones);
+  let centers = null;
+  if (get(m, 'skinning', 'method') === 'orcs') centers = await decodeVertexCenters(need('centers'), order, offset, size);
+  return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size };
+}

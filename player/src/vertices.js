@@ -72,12 +72,13 @@ export async function decodeVertexMesh(data, n, m) {
 
 /**
  * `weights` member -> {bones: Int32Array (4n), weights: Float32Array (4n)}, input vertex order,
- * four slots a vertex (slots beyond K: bone of the last slot, weight 0).
+ * four slots a vertex (unused slots: the previous slot's bone, weight 0).
  *
- * Layout (traversal order): K planes of bone indices, then K-1 planes of b-bit quantized weights
- * (the K-th is 2^b - 1 minus the others); each plane holds the differences from the previous
- * vertex (the first from 0) mod 2^8 when its values fit a byte (bones <= 256, b <= 8), else mod
- * 2^16 as a plane of high bytes then one of low bytes; the whole lzma'd.
+ * Layout (traversal order): n influence counts c_j (1..K, one byte each); the sum(c) bone indices
+ * (each vertex's c_j, strictly ascending); the sum(c - 1) quantized weights (each vertex's first
+ * c_j - 1, the last one is L - the others, L = 2^b - 1; every weight above zero). An index takes
+ * one byte with at most 256 bones, a weight one byte with b <= 8; else two, its stream stored as
+ * the high bytes, then the low bytes. The whole lzma'd.
  */
 export async function decodeVertexWeights(data, order, K, bits, bones) {
   const n = order.length;
@@ -88,37 +89,44 @@ export async function decodeVertexWeights(data, order, K, bits, bones) {
   const L = 2 ** bits - 1;
   const ww = L < 256 ? 1 : 2;
   const raw = await unxz(data, 'weights member');
-  const need = n * (K * wi + (K - 1) * ww);
-  if (raw.length !== need) throw new FormatError(`weights member holds ${raw.length} bytes, expected ${need}`);
-  let pos = 0;
-  // one plane -> its values, traversal order (cumulative sum of the differences, mod 2^(8 width))
-  const plane = (width) => {
-    const out = new Int32Array(n);
-    const mask = width === 1 ? 255 : 65535;
-    let acc = 0;
-    for (let j = 0; j < n; j++) {
-      const d = width === 1 ? raw[pos + j] : (raw[pos + j] << 8) | raw[pos + n + j];
-      acc = (acc + d) & mask;
-      out[j] = acc;
-    }
-    pos += width * n;
-    return out;
-  };
-  const idx = [], q = [];
-  for (let s = 0; s < K; s++) idx.push(plane(wi));
-  for (let s = 0; s < K - 1; s++) q.push(plane(ww));
+  if (raw.length < n) throw new FormatError(`weights member holds ${raw.length} bytes, fewer than its ${n} influence counts`);
+  let total = 0;
+  for (let j = 0; j < n; j++) {
+    const c = raw[j];
+    if (c < 1 || c > K) throw new FormatError(`weights member's influence counts are not within 1..${K}`);
+    total += c;
+  }
+  const need = n + wi * total + ww * (total - n);
+  if (raw.length !== need) throw new FormatError(`weights member holds ${raw.length} bytes, its counts need ${need}`);
+  const ib = n, wb = n + wi * total, nw = total - n;
+  const index = (i) => (wi === 1 ? raw[ib + i] : (raw[ib + i] << 8) | raw[ib + total + i]);
+  const weight = (i) => (ww === 1 ? raw[wb + i] : (raw[wb + i] << 8) | raw[wb + nw + i]);
   const outB = new Int32Array(4 * n);
   const outW = new Float32Array(4 * n);
+  let pi = 0, pw = 0;
   for (let j = 0; j < n; j++) {
-    let sum = 0;
-    for (let s = 0; s < K - 1; s++) sum += q[s][j];
-    if (sum > L) throw new FormatError(`weights member's weights do not sum to ${L}`);
+    const c = raw[j];
     const v = order[j];
+    let sum = 0, prev = -1;
     for (let s = 0; s < 4; s++) {
-      const b = idx[Math.min(s, K - 1)][j];
-      if (b >= bones) throw new FormatError('weights member refers to a bone beyond the skeleton');
-      outB[4 * v + s] = b;
-      outW[4 * v + s] = s < K - 1 ? q[s][j] / L : s === K - 1 ? (L - sum) / L : 0;
+      if (s < c) {
+        const b = index(pi++);
+        if (b >= bones || b <= prev) throw new FormatError("weights member's bone indices are beyond the skeleton or not ascending");
+        prev = b;
+        let q;
+        if (s < c - 1) {
+          q = weight(pw++);
+          sum += q;
+        } else {
+          q = L - sum;
+        }
+        if (q <= 0) throw new FormatError(`weights member's weights do not sum to ${L} with every influence above zero`);
+        outB[4 * v + s] = b;
+        outW[4 * v + s] = q / L;
+      } else {
+        outB[4 * v + s] = prev;
+        outW[4 * v + s] = 0;
+      }
     }
   }
   return { bones: outB, weights: outW };

@@ -264,7 +264,9 @@ export class ContainerStream {
       }
       if (!known) this.segments[index] = h;
       if (b.length < SEGM_SIZE + h.body) return;
-      const members = await this.verifySegment(h, b.subarray(SEGM_SIZE, SEGM_SIZE + h.body));
+      // verify (and mark verified) the header object kept in `segments`: a segment that arrives in
+      // several chunks has its header parsed again on each, and the page waits on that flag
+      const members = await this.verifySegment(this.segments[index], b.subarray(SEGM_SIZE, SEGM_SIZE + h.body));
       if (gen !== this.gen) return; // restarted elsewhere meanwhile (a seek)
       this.pos += SEGM_SIZE + h.body;
       this.compact();

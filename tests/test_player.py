@@ -1,12 +1,14 @@
 """The browser player (player/, `skingim view`) in headless Chromium with software WebGL.
 
 Clips of 12 frames of horse_gallop and elastic_cow are encoded with the CLI, with both
-connectivities (and, beyond the defaults, DT video on with ORCS and DQS skinning, so that every
-shader path and the WebCodecs video path run). The page decodes each file in JavaScript and runs
-Algorithm 1 in the vertex shader; the positions it computed (read back with transform feedback)
-must match `skingim.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
-must match a rendering of the Python-decoded positions with the same camera. Broken files must
-show a message in the page.
+connectivities and both rest domains of connectivity "original" (the default "vertices": a Draco
+rest mesh and per-vertex weights, skinned from vertex attributes; and "gim": the geometry image
+through the vertex map), and, beyond the defaults, DT video on with ORCS and DQS skinning and ORCS
+on the vertex domain, so that every shader path and the WebCodecs video path run. The page decodes
+each file in JavaScript and runs Algorithm 1 in the vertex shader; the positions it computed (read
+back with transform feedback) must match `skingim.decoder.Decoder` within 1e-4 of the
+bounding-box diagonal, and its rendering must match a rendering of the Python-decoded positions
+with the same camera. Broken files must show a message in the page.
 
 Needs Debian's `chromium` and `chromium-driver` and the `selenium` package (`make setup` installs
 them); the tests skip with the reason otherwise.
@@ -44,19 +46,23 @@ needs_browser = pytest.mark.skipif(
     not (CHROMIUM and DRIVER and HAVE_SELENIUM),
     reason="needs Debian's chromium and chromium-driver and the selenium package (make setup)")
 
-# name -> (dataset, extra encode arguments)
+# name -> (dataset, extra encode arguments, rest domain the file must have)
 CASES = {
-    "horse_original": ("horse_gallop", ["--connectivity", "original"]),
-    "horse_gim": ("horse_gallop", ["--connectivity", "gim"]),
-    "cow_original": ("elastic_cow", ["--connectivity", "original"]),
-    "cow_gim": ("elastic_cow", ["--connectivity", "gim"]),
+    "horse_original": ("horse_gallop", ["--connectivity", "original"], "vertices"),
+    "horse_original_gim": ("horse_gallop", ["--connectivity", "original", "--rest-domain", "gim"], "gim"),
+    "horse_gim": ("horse_gallop", ["--connectivity", "gim"], "gim"),
+    "cow_original": ("elastic_cow", ["--connectivity", "original"], "vertices"),
+    "cow_gim": ("elastic_cow", ["--connectivity", "gim"], "gim"),
+    "cow_original_orcs": ("elastic_cow", ["--connectivity", "original", "--skinning", "orcs",
+                                          "--bones", "16"], "vertices"),
     "horse_gim_orcs_dt": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
-                                           "--bones", "16"]),
-    "cow_original_dqs_dt": ("elastic_cow", ["--connectivity", "original", "--skinning", "dqs", "--dt", "on",
-                                            "--bones", "16"]),
+                                           "--bones", "16"], "gim"),
+    # a DT video is a texture: it needs the geometry image (rest domain gim)
+    "cow_original_dqs_dt": ("elastic_cow", ["--connectivity", "original", "--rest-domain", "gim",
+                                            "--skinning", "dqs", "--dt", "on", "--bones", "16"], "gim"),
     # 3 frames a segment: 4 segments, each with its own poses, video key frame and corrections
     "horse_segments": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
-                                        "--bones", "16", "--segment-seconds", "0.1"]),
+                                        "--bones", "16", "--segment-seconds", "0.1"], "gim"),
 }
 
 
@@ -70,7 +76,7 @@ def encoded(tmp_path_factory, datasets):
     """Encode each case once: name -> .sgim path."""
     out = tmp_path_factory.mktemp("player")
     clips = {}
-    for ds in {d for d, _ in CASES.values()}:
+    for ds in {c[0] for c in CASES.values()}:
         src = datasets / ds / "anim.npz"
         if not src.is_file():
             pytest.skip(f"dataset {src} is missing")
@@ -79,7 +85,7 @@ def encoded(tmp_path_factory, datasets):
         np.savez(clip, vertices=a["vertices"][:FRAMES], faces=a["faces"], fps=a["fps"])
         clips[ds] = clip
     files = {}
-    for name, (ds, extra) in CASES.items():
+    for name, (ds, extra, _) in CASES.items():
         path = out / f"{name}.sgim"
         _skingim("encode", str(clips[ds]), "-o", str(path), "--no-progress", "--json", *extra)
         files[name] = path
@@ -154,6 +160,9 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
             n = d.n_vertices
             assert api["stats"]["vertices"] == n
             assert api["stats"]["connectivity"] == d.connectivity
+            # the file has the rest domain the case is meant to cover, and the page read it as such
+            assert d.manifest.get("rest_domain", "gim") == CASES[name][2]
+            assert api["stats"]["restDomain"] == CASES[name][2]
         worst = 0.0
         for f in (0, 5, FRAMES - 1):
             js = np.asarray(browser.execute_script(f"return window.skingim.readback({f})"), dtype=np.float64)
@@ -184,14 +193,17 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
 
 
 @needs_browser
-def test_frame_rate_and_cpu_time(browser, encoded):
-    """The page's own measurements on horse_gallop (connectivity original, the default)."""
-    api = _open(browser, encoded["horse_original"])
+@pytest.mark.parametrize("name", ["horse_original", "horse_original_gim"])
+def test_frame_rate_and_cpu_time(browser, encoded, name):
+    """The page's own measurements on horse_gallop, connectivity original: rest domain vertices (the
+    defaults) and gim."""
+    api = _open(browser, encoded[name])
     try:
         assert api["state"] == "ready", api
         bench = browser.execute_script("return window.skingim.bench(120)")
         stats = browser.execute_script("return window.skingim.stats")
-        sys.stderr.write("player measurements: " + json.dumps({"bench": bench, "stats": stats}) + "\n")
+        sys.stderr.write(f"player measurements {name}: " + json.dumps({"bench": bench, "stats": stats})
+                         + "\n")
         assert bench["fps"] > 1.0
         # the JS work per frame is a few uploads and draw calls; the target is < 2 ms, the bound here
         # leaves room for a loaded CI machine
@@ -337,6 +349,49 @@ def test_broken_file_shows_a_message(browser, encoded, tmp_path, damage, expect)
         # the same file is refused by the Python reader too
         r = _skingim("info", str(bad), check=False)
         assert r.returncode == 2
+    finally:
+        _close(browser)
+
+
+def _rewrite(src, dst, replace: dict):
+    """Copy a container with some rest members replaced (valid checksums and digests: only the
+    member's content is wrong)."""
+    from skingim.container import ContainerReader, ContainerWriter
+
+    with ContainerReader(src) as r, ContainerWriter(dst, r.manifest) as w:
+        for name in r.manifest["members"]:
+            w.add(name, replace.get(name, r.read(name)))
+        for sg in r.segments:
+            w.begin_segment(sg.first, sg.frames)
+            for name in r.segment(sg.index):
+                w.add(name, r.read(name), "stream")
+
+
+@needs_browser
+@pytest.mark.parametrize("member,expect", [
+    ("mesh", "mesh member is corrupt"),
+    ("weights", "bytes, its counts need"),
+])
+def test_broken_vertex_rest_package_shows_a_message(browser, encoded, tmp_path, member, expect):
+    """A vertex-domain file whose container is sound but whose mesh member is not Draco, or whose
+    weights member holds the influence counts (one a vertex) and nothing after them."""
+    from skingim.codec.packing import pack
+    from skingim.container import ContainerReader
+    from skingim.decoder import Decoder
+    from skingim.errors import FormatError
+
+    src = encoded["horse_original"]
+    with ContainerReader(src) as r:
+        n = r.manifest["original"]["vertices"]
+    bad = tmp_path / f"bad_{member}.sgim"
+    junk = {"mesh": pack(b"not a draco mesh"), "weights": pack(bytes([1]) * n)}[member]
+    _rewrite(src, bad, {member: junk})
+    api = _open(browser, bad)
+    try:
+        assert api["state"] == "error"
+        assert expect in api["message"] and bad.name in api["message"], api
+        with pytest.raises(FormatError, match=expect):  # the Python decoder refuses it alike
+            Decoder(bad)
     finally:
         _close(browser)
 

@@ -16,7 +16,7 @@ from skingim.cli import main
 from skingim.codec.decoder import Decoder
 from skingim.codec.encoder import encode_animation
 from skingim.codec.faces import canonical_faces
-from skingim.codec.settings import EncodeSettings
+from skingim.codec.settings import EncodeSettings, vertex_bits
 from skingim.codec.stages.rest import POSITION_SHARE, Box, vertex_position_bits
 from skingim.codec.vertex_weights import quantize_vertex_weights
 from skingim.container import ContainerReader
@@ -69,7 +69,7 @@ def test_given_skeleton_within_bound(twist, tmp_path, skinning, centers):
     out = tmp_path / "t.sgim"
     s = encode_animation(twist, out, skinning=skinning, centers=centers, max_texel_error=0.1,
                          weight_bits=10)
-    assert s["rest_domain"] == "vertices" and s["width"] is None
+    assert s["rest_domain"] == "vertices" and s["width"] == 0 and s["codec"] is None
     tau = 0.1 / 100 * np.linalg.norm(twist.P.max(axis=1) - twist.P.min(axis=1), axis=1).min()
     with Decoder(out) as d:
         assert ("centers" in d.header.members) == (skinning == "orcs" and centers == "texture")
@@ -110,6 +110,18 @@ def test_position_bits_rule_closed_form():
         assert q == want
 
 
+def test_vertex_bits_follow_the_threshold():
+    """Weights round(6 + log2(0.3 / t)), poses round(10 + 0.6 log2(0.3 / t)) (clamped); 8 and 12
+    without corrections; the geometry image keeps 12-bit poses."""
+    assert [vertex_bits(t) for t in (0.5, 0.3, 0.1, 0.03, 0.001)] == [(6, 10), (6, 10), (8, 11), (9, 12),
+                                                                      (12, 15)]
+    assert vertex_bits(None) == (8, 12)
+    s = EncodeSettings(target_error=0.1)
+    assert (s.resolved_weight_bits(), s.resolved_pose_bits(True), s.resolved_pose_bits(False)) == (8, 11, 12)
+    s = EncodeSettings(target_error=0.1, weight_bits=7, pose_bits=9)
+    assert (s.resolved_weight_bits(), s.resolved_pose_bits(True), s.resolved_pose_bits(False)) == (7, 9, 9)
+
+
 def test_weights_quantized_to_exact_sums():
     rng = np.random.default_rng(3)
     W = rng.random((200, 9)) ** 4
@@ -143,3 +155,27 @@ def test_decoder_refuses_inconsistent_vertex_manifests(twist, tmp_path):
                         ({"original": {**m["original"], "mesh": "ply"}}, "unknown rest mesh encoding")]:
         with pytest.raises(FormatError, match=msg):
             Manifest.from_json(json.loads(json.dumps({**m, **change})), "x.sgim")
+
+
+def test_meshes_draco_does_not_keep_are_refused():
+    """A bowtie (a vertex shared by two fans) is split by Draco: the mesh member refuses it."""
+    from skingim.codec.rest_mesh import encode_rest_mesh
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0.5]], dtype=np.float64)
+    with pytest.raises(ValueError, match="Draco does not keep"):
+        encode_rest_mesh(V, np.array([[0, 1, 2], [0, 3, 4]]), 10, V.min(axis=0), np.ptp(V, axis=0))
+
+
+@pytest.mark.slow
+def test_auto_falls_back_to_the_geometry_image(datasets, tmp_path):
+    from skingim.decompose import DecomposeParams
+    from skingim.io import load_animation
+
+    a = load_animation(datasets / "sydney_md2" / "sydney.md2")  # 10 non-manifold edges
+    anim = Animation(P=a.P[:3].copy(), F=a.F, fps=a.fps)
+    kw = dict(decompose_params=DecomposeParams(bones=4, iterations=2), width=48)
+    with pytest.raises(SkingimError, match="rest domain 'vertices': Draco does not keep"):
+        encode_animation(anim, tmp_path / "v.sgim", rest_domain="vertices", **kw)
+    assert not (tmp_path / "v.sgim").exists()
+    s = encode_animation(anim, tmp_path / "a.sgim", **kw)
+    assert s["rest_domain"] == "gim" and s["connectivity"] == "original"

@@ -264,8 +264,8 @@ export class ContainerStream {
       }
       if (!known) this.segments[index] = h;
       if (b.length < SEGM_SIZE + h.body) return;
-      // verify the header object the list holds (a header read with an earlier chunk stays there):
-      // the player's start-up waits on its `verified` flag
+      // verify (and mark verified) the header object kept in `segments`: a segment that arrives in
+      // several chunks has its header parsed again on each, and the page waits on that flag
       const members = await this.verifySegment(this.segments[index], b.subarray(SEGM_SIZE, SEGM_SIZE + h.body));
       if (gen !== this.gen) return; // restarted elsewhere meanwhile (a seek)
       this.pos += SEGM_SIZE + h.body;

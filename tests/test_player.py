@@ -3,12 +3,13 @@
 Clips of 12 frames of horse_gallop and elastic_cow are encoded with the CLI, with both
 connectivities and both rest domains of connectivity "original" (the default "vertices": a Draco
 rest mesh and per-vertex weights, skinned from vertex attributes; and "gim": the geometry image
-through the vertex map), and, beyond the defaults, DT video on with ORCS and DQS skinning and ORCS
-on the vertex domain, so that every shader path and the WebCodecs video path run. The page decodes
-each file in JavaScript and runs Algorithm 1 in the vertex shader; the positions it computed (read
-back with transform feedback) must match `skingim.decoder.Decoder` within 1e-4 of the
-bounding-box diagonal, and its rendering must match a rendering of the Python-decoded positions
-with the same camera. Broken files must show a message in the page.
+through the vertex map), and, beyond the defaults, DT video on with ORCS and DQS skinning, ORCS on
+the vertex domain and a tighter bound there (9-bit weights), so that every shader path, every
+weights layout and the WebCodecs video path run. The page decodes each file in JavaScript and runs
+Algorithm 1 in the vertex shader; the positions it computed (read back with transform feedback)
+must match `skingim.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
+must match a rendering of the Python-decoded positions with the same camera. Broken files must show
+a message in the page.
 
 Needs Debian's `chromium` and `chromium-driver` and the `selenium` package (`make setup` installs
 them); the tests skip with the reason otherwise.
@@ -55,6 +56,9 @@ CASES = {
     "cow_gim": ("elastic_cow", ["--connectivity", "gim"], "gim"),
     "cow_original_orcs": ("elastic_cow", ["--connectivity", "original", "--skinning", "orcs",
                                           "--bones", "16"], "vertices"),
+    # a tighter bound: more weight bits (above 8: the weights member's two-byte streams)
+    "cow_original_fine": ("elastic_cow", ["--connectivity", "original", "--max-texel-error", "0.03"],
+                          "vertices"),
     "horse_gim_orcs_dt": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
                                            "--bones", "16"], "gim"),
     # a DT video is a texture: it needs the geometry image (rest domain gim)
@@ -163,6 +167,8 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
             # the file has the rest domain the case is meant to cover, and the page read it as such
             assert d.manifest.get("rest_domain", "gim") == CASES[name][2]
             assert api["stats"]["restDomain"] == CASES[name][2]
+            if name == "cow_original_fine":
+                assert d.manifest["original"]["weight_bits"] > 8
         worst = 0.0
         for f in (0, 5, FRAMES - 1):
             js = np.asarray(browser.execute_script(f"return window.skingim.readback({f})"), dtype=np.float64)

@@ -162,14 +162,15 @@ export async function readVertexRestPackage(members, m) {
     return d;
   };
   const o = get(m, 'original');
-  if (o.mesh !== 'draco') throw new FormatError(`unknown mesh encoding ${o.mesh}`);
-  const n = +get(o, 'vertices'), nf = +get(o, 'faces');
+  if (o.mesh !== 'draco') throw new FormatError(`unknown rest mesh encoding ${o.mesh}`);
+  const n = +get(m, 'original', 'vertices'), nf = +get(m, 'original', 'faces');
   const bones = +get(m, 'skeleton', 'bones');
   const offset = get(m, 'model', 'offset').map(Number);
   const size = [].concat(get(m, 'model', 'size')).map(Number);
   while (size.length < 3) size.push(size[0]);
   const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf);
-  const w = await decodeVertexWeights(need('weights'), order, +get(o, 'influences'), +get(o, 'weight_bits'), bones);
+  const K = +get(m, 'original', 'influences'), bits = +get(m, 'original', 'weight_bits');
+  const w = await decodeVertexWeights(need('weights'), order, K, bits, bones);
   let centers = null;
   if (get(m, 'skinning', 'method') === 'orcs') centers = await decodeVertexCenters(need('centers'), order, offset, size);
   return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size };

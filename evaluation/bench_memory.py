@@ -1,18 +1,25 @@
 """Peak memory of encoding and decoding against the frame count (issue 12: at 10,000 frames the
 encoder should peak within 1.5x of 100 frames, the decoder within 1.2x).
 
-horse_gallop is looped (forward and back) to each of `--frames` (100, 2,000 and 10,000 by default)
-and written as a .npz animation; each encode and each decode runs in its own process (the peak
-resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with the codec defaults.
-The decode pass reads every frame through `Decoder.frames` without keeping them, as a player does.
-Prints one JSON line per run and the ratios of every count to the first.
+horse_gallop is looped (forward and back) to each of `--frames` (100 and 10,000 by default) and
+written as an uncompressed .npz animation; each encode and each decode runs in its own process (the
+peak resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with the codec
+defaults. The encoder reads the input as `skingim encode` does (`load_animation(..., lazy=True)`:
+frames read per segment). The decode pass reads every frame through `Decoder.frames` without
+keeping them, as a player does. Prints one JSON line per run and the ratios of every count to the
+first.
+
+Seeking: on the longest file, the last 10 frames are decoded alone (`Decoder.frames(k - 10, k)`,
+what `skingim decode --frames A:B` runs), with the bytes the container reader was asked for
+(`ContainerReader.bytes_read`) against the file size; and `skingim decode --frames A:B -o x.npz`
+is timed against a full `skingim decode -o x.npz` (wall seconds of the whole command).
 
 With ``--tiled`` only the decoder is measured, without encoding the long animations: horse_gallop's
 48 frames are encoded once in segments of 12 frames, and files of each frame count (rounded down to
 whole segments) are written by repeating those segments (each decodes on its own given the rest
 package, so the tiled file is a valid stream of the gallop played in a loop).
 
-Usage: python evaluation/bench_memory.py [--frames 100 2000 10000] [--bones 24] [--tiled]
+Usage: python evaluation/bench_memory.py [--frames 100 10000] [--bones 24] [--tiled]
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +45,17 @@ t = time.perf_counter()
 if mode == "encode":
     from skingim.encoder import encode_animation
     from skingim.io import load_animation
-    s = encode_animation(load_animation(src), out, **json.loads(sys.argv[4]))
-    extra = {"bpvf_total": s["bpvf_total"], "seconds_static": s["seconds_static"]}
+    s = encode_animation(load_animation(src, lazy=True), out, **json.loads(sys.argv[4]))
+    extra = {"bpvf_total": s["bpvf_total"], "seconds_static": s["seconds_static"],
+             "bytes_total": s["bytes_total"], "quality": s["quality"], "dt": s["dt"]}
+elif mode == "seek":
+    from skingim.decoder import Decoder
+    a, b = json.loads(sys.argv[4])["frames"]
+    with Decoder(out) as d:
+        n = sum(1 for _ in d.frames(a, b))
+        extra = {"frames_decoded": n, "first": a, "bytes_read": d.reader.bytes_read,
+                 "bytes_rest": d.reader.section_sizes()["rest"],
+                 "bytes_segment_max": max(sg.size for sg in d.reader.segments)}
 else:
     from skingim.decoder import Decoder
     with Decoder(out) as d:
@@ -115,9 +132,32 @@ def main_tiled(args, P, F) -> int:
     return 0
 
 
+def _cli_seconds(*argv: str) -> float:
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "filters"))
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "skingim.cli", *argv], capture_output=True, text=True,
+                       env=env, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"skingim {' '.join(argv)} failed:\n{r.stderr[-2000:]}")
+    return time.perf_counter() - t
+
+
+def seek(tmp: Path, k: int) -> dict:
+    """The last 10 frames of the k-frame file: bytes read and seconds, against a full decode."""
+    src, out = tmp / f"horse_{k}.npz", tmp / f"horse_{k}.sgim"
+    row = {"frames": k, "file_bytes": out.stat().st_size, **_child("seek", src, out, {"frames": [k - 10, k]})}
+    row["read_fraction"] = row["bytes_read"] / row["file_bytes"]
+    part = _cli_seconds("decode", str(out), "--frames", f"{k - 10}:{k}", "-o", str(tmp / "part.npz"))
+    full = _cli_seconds("decode", str(out), "-o", str(tmp / "full.npz"))
+    (tmp / "full.npz").unlink()
+    row.update({"cli_seconds_range": part, "cli_seconds_full": full, "time_fraction": part / full})
+    print(json.dumps(row), flush=True)
+    return row
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, nargs="+", default=[100, 2000, 10000])
+    ap.add_argument("--frames", type=int, nargs="+", default=[100, 10000])
     ap.add_argument("--bones", type=int, default=None, help="decomposition bones (default: encoder's)")
     ap.add_argument("--tiled", action="store_true", help="decoder only, on files of repeated segments")
     args = ap.parse_args(argv)
@@ -136,6 +176,7 @@ def main(argv=None) -> int:
                 row = {"frames": k, "vertices": int(P.shape[1]), **_child(mode, src, out, params)}
                 rows[(k, mode)] = row
                 print(json.dumps(row), flush=True)
+        seek(Path(tmp), max(args.frames))
     short = args.frames[0]
     for mode, target in (("encode", 1.5), ("decode", 1.2)):
         a = rows[(short, mode)]["peak_rss_mb"]

@@ -5,11 +5,18 @@ fit the skeleton), `stages.rest` (geometry image, skinning maps, centers, vertex
 `stages.stream` (poses, DT video, corrections) - and writes the manifest and the members into a
 container (`skingim.container`, written atomically). The members' byte layouts are in the member
 modules of `skingim.codec`; the manifest in `skingim.codec.manifest`.
+
+Memory does not grow with the frame count: the stream stage reads the frames one segment at a time
+(from an array, or from the `FrameSource` of `load_animation(..., lazy=True)`), the decomposition
+fits its weights on sampled frames and every frame's transforms in its segment. `encode_stream`
+takes the frames from any iterable (a simulation, a capture) whose length is not known in advance:
+the rest package is fixed from its first frames, or from a given skeleton and rest pose.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import time
 from pathlib import Path
@@ -22,13 +29,17 @@ from skingim.codec.scales import encode_scales
 from skingim.codec.settings import EncodeSettings
 from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
 from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
-from skingim.codec.stages.stream import StreamStage, stream_stage
+from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, stream_stage
 from skingim.container import ContainerReader, ContainerWriter
 from skingim.errors import SkingimError
+from skingim.io.frames import frame_blocks
 from skingim.metrics import bpvf, ply_frame_bytes, stream_kBps
 from skingim.progress import null_progress
 
-__all__ = ["COMMON_POSE_KEYS", "encode_animation", "rate_summary", "segment_header"]
+__all__ = ["COMMON_POSE_KEYS", "STREAM_FIRST_FRAMES", "encode_animation", "encode_stream", "rate_summary",
+           "segment_header"]
+
+STREAM_FIRST_FRAMES = 100  # encode_stream: frames the rest package and the decomposition are fitted on
 
 
 def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
@@ -48,26 +59,125 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     dict summary (the CLI's JSON keys; see `rate_summary`)
     """
     s = dataclasses.replace(settings or EncodeSettings(), **options).validate()
-    out_path = Path(out_path)
-    if not out_path.parent.exists():
-        raise SkingimError(f"{out_path.parent}: output folder does not exist")
     report = progress or null_progress
+    _check_output(Path(out_path))
     t0 = time.perf_counter()
     box = quantization_box(anim, s)
     sk = skeleton_stage(anim, s, report, decompose_params)
     rest = rest_stage(anim, s, box, sk, report)
     seconds_static = time.perf_counter() - t0
-    st = stream_stage(anim, s, box, sk.skel, rest, report)
-    manifest = _manifest(anim, s, box, sk, rest, st)
-    _write(out_path, manifest, rest, st)
+    fps = _fps(anim)
+    blocks = frame_blocks(anim.P, s.segment_frames(fps, anim.n_frames))
+    st = stream_stage(blocks, s, box, sk, rest, anim.rest_pose, fps, report, total=anim.n_frames)
+    return _finish(Path(out_path), anim, s, box, sk, rest, st, seconds_static)
+
+
+def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = None, progress=None, *,
+                  fps: float = 30.0, first_frames: int = STREAM_FIRST_FRAMES, rest=None, name: str = "",
+                  decompose_params=None, **options) -> dict:
+    """Encode frames from an iterable of unknown length (a simulation, a capture) into a `.sgim` file.
+
+    The rest package (geometry image, skinning maps, vertex map) and the decomposition are fitted on
+    the first `first_frames` frames (with a skeleton in the settings: its bones and weights, every
+    frame's transforms fitted to them); after that the frames are coded one segment at a time as
+    they arrive, so memory holds the first frames and one segment, whatever the stream's length.
+    The file is complete (written atomically) when the iterable ends.
+
+    The quantization box and the correction threshold come from the first frames: later frames may
+    leave the box (the DT video and corrections carry them; the box bounds only the rest positions
+    and centers), and the threshold is a percentage of the smallest diagonal among the first frames.
+
+    Parameters
+    ----------
+    frames : iterable of (n,3) float arrays, the same vertices in every frame
+    faces : (m,3) int triangles
+    out_path : output file
+    settings, progress, decompose_params, options : as `encode_animation`
+    fps : playback rate
+    first_frames : frames the rest package is fixed from (at least 1)
+    rest : (n,3) rest pose (default: the first frame)
+
+    Returns
+    -------
+    dict summary as `encode_animation`
+    """
+    from skingim.io import require_surface, validate_frames
+
+    s = dataclasses.replace(settings or EncodeSettings(), **options).validate()
+    report = progress or null_progress
+    _check_output(Path(out_path))
+    if int(first_frames) < 1:
+        raise SkingimError(f"first frames must be at least 1, got {first_frames}")
+    if not s.segment_seconds:
+        raise SkingimError("encode_stream codes the stream in segments: segment_seconds must be positive")
+    it = iter(frames)
+    head_list = [np.asarray(V, dtype=np.float64) for V in itertools.islice(it, int(first_frames))]
+    if not head_list:
+        raise SkingimError("encode_stream: the frame iterable is empty")
+    F = np.asarray(faces, dtype=np.int64)
+    srcs = ["frames"] * (len(head_list) + (rest is not None))
+    head = validate_frames(([np.asarray(rest, dtype=np.float64)] if rest is not None else []) + head_list,
+                           [F] * len(srcs), srcs, first_is_rest=rest is not None, stacked=True)
+    del head_list
+    head.fps, head.name = float(fps), name or "stream"
+    require_surface(head.rest_pose, head.F, "encode_stream")
+    t0 = time.perf_counter()
+    box = quantization_box(head, s)
+    sk = skeleton_stage(head, s, report, decompose_params, open_ended=True)
+    rest_st = rest_stage(head, s, box, sk, report)
+    seconds_static = time.perf_counter() - t0
+    per = s.segment_frames(head.fps, 1 << 62)
+    st = stream_stage(_stream_blocks(head.P, it, per, head.n_vertices), s, box, sk, rest_st, head.rest_pose,
+                      head.fps, report)
+    return _finish(Path(out_path), head, s, box, sk, rest_st, st, seconds_static)
+
+
+def _stream_blocks(first: np.ndarray, rest_iter, per: int, n: int):
+    """(first, (f,n,3) float64) segment blocks of the first frames followed by the iterator's."""
+    k, buf = 0, list(first)
+    while True:
+        while len(buf) < per:
+            V = next(rest_iter, None)
+            if V is None:
+                break
+            V, f = np.asarray(V, dtype=np.float64), k + len(buf)
+            if V.shape != (n, 3):
+                raise SkingimError(f"encode_stream: frame {f} has shape {V.shape}, expected ({n}, 3)")
+            if not np.isfinite(V).all():
+                raise SkingimError(f"encode_stream: frame {f} has a NaN or infinite coordinate")
+            buf.append(V)
+        if not buf:
+            return
+        block, buf = np.stack(buf[:per]), buf[per:]
+        yield k, block
+        k += len(block)
+
+
+def _check_output(out_path: Path) -> None:
+    if not out_path.parent.exists():
+        raise SkingimError(f"{out_path.parent}: output folder does not exist")
+
+
+def _fps(anim: Animation) -> float:
+    return float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
+
+
+def _finish(out_path: Path, anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
+            st: StreamStage, seconds_static: float) -> dict:
+    """Write the container and return the summary (the CLI's JSON keys; see `rate_summary`)."""
+    try:
+        manifest = _manifest(anim, s, box, sk, rest, st)
+        _write(out_path, manifest, rest, st)
+    finally:
+        st.close()
     with ContainerReader(out_path) as r:
-        summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, anim.n_frames,
+        summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, st.frames,
                                manifest.video.fps)
     summary.update({
         "width": rest.gi.width, "height": rest.gi.height, "bones": sk.skel.n_bones, "codec": s.codec,
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
         "texels": len(rest.lin), "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
-        "frames_per_second_encode": anim.n_frames / max(st.seconds, 1e-9),
+        "frames_per_second_encode": st.frames / max(st.seconds, 1e-9),
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
     if st.search is not None:
         summary["quality_search"] = st.search
@@ -89,9 +199,6 @@ def _write(out_path, manifest: Manifest, rest: RestStage, st: StreamStage) -> No
                 cw.add(segment_member(i, name), members[name], section="stream")
 
 
-COMMON_POSE_KEYS = ("mode", "bits", "bones", "centers")  # in the manifest's stream.poses, once
-
-
 def segment_header(seg) -> bytes:
     """Member ``header`` of a segment: compact sorted JSON of its frames and the fields of its pose
     header that are its own (frames, translation range, prediction order, compression); the fields
@@ -103,9 +210,9 @@ def segment_header(seg) -> bytes:
 
 def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
               st: StreamStage) -> Manifest:
-    gi, skel, k = rest.gi, sk.skel, anim.n_frames
+    gi, skel, k = rest.gi, sk.skel, st.frames
     b = skel.n_bones
-    fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
+    fps = _fps(anim)
     members = list(rest.members)
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report

@@ -37,7 +37,7 @@ def run(args) -> dict:
     settings.validate()  # before loading the input: a bad option costs nothing
     install_signal_handlers()
     claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
-    anim = load_animation(args.path)
+    anim = load_animation(args.path, lazy=True)  # frames read as the encoder needs them
     require_surface(anim.rest_pose, anim.F, str(args.path))  # nothing to parameterize otherwise
     bar = null_progress if args.progress is False else TqdmProgress("encode", force=bool(args.progress))
     try:

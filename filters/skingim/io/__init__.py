@@ -36,7 +36,7 @@ def natural_key(name: str) -> list:
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", str(name))]
 
 
-def load_animation(path, *, fps: float | None = None) -> Animation:
+def load_animation(path, *, fps: float | None = None, lazy: bool = False) -> Animation:
     """Read a mesh animation.
 
     Parameters
@@ -46,6 +46,10 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
         (vertices (k,n,3), faces (m,3), fps), a `.gltf`/`.glb`, an `.md2`, or a single
         `.obj`/`.ply`/`.off`/`.stl` mesh (one frame).
     fps : playback rate; overrides the file's (glTF animations are sampled at this rate, default 30).
+    lazy : for an `.npz` and a folder of OBJ/PLY frames, `Animation.P` is a
+        `skingim.io.frames.FrameSource` that reads frames when indexed (the encoder's memory then
+        does not grow with the frame count); the first frame is read and checked at once, every
+        other frame when it is read. Other inputs are read whole.
 
     Returns
     -------
@@ -63,11 +67,11 @@ def load_animation(path, *, fps: float | None = None) -> Animation:
     name = path.name
     lower = name.lower()
     if path.is_dir():
-        anim = _load_folder(path)
+        anim = _load_folder(path, lazy)
     elif lower.endswith((".tar.gz", ".tgz", ".tar", ".tar.bz2", ".tar.xz")):
         anim = _load_tar(path)
     elif lower.endswith(".npz"):
-        anim = _load_npz(path)
+        anim = _load_npz(path, lazy)
     elif lower.endswith((".glb", ".gltf")):
         from skingim.io.gltf import load_gltf
 
@@ -203,10 +207,13 @@ def _split_rest(names: list[str]) -> tuple[list[str], str | None]:
     return frames, rest
 
 
-def _load_sequence(names: list[str], read: Callable[[str], bytes], label: Callable[[str], str]) -> Animation:
+def _load_sequence(names: list[str], read: Callable[[str], bytes], label: Callable[[str], str],
+                   lazy: bool = False) -> Animation:
     if not names:
         raise SkingimError("no OBJ or PLY frames found")
     frames, rest_name = _split_rest(names)
+    if lazy and len(frames) > 1:
+        return _lazy_sequence(frames, rest_name, read, label)
     Ps, Fs = [], []
     for n in frames:
         V, F = parse_mesh(read(n), label(n))
@@ -221,9 +228,27 @@ def _load_sequence(names: list[str], read: Callable[[str], bytes], label: Callab
     return validate_frames(Ps, Fs, [label(n) for n in frames])
 
 
-def _load_folder(path: Path) -> Animation:
+def _lazy_sequence(frames: list[str], rest_name: str | None, read, label) -> Animation:
+    """The frames as a `FileFrames` source: the first frame (and the rest mesh) read and checked now."""
+    from skingim.io.frames import FileFrames
+
+    def where(i: int) -> str:
+        return f"{label(frames[i])} (frame {i})"
+
+    V0, F0 = parse_mesh(read(frames[0]), label(frames[0]))
+    if rest_name is not None:
+        rest, Fr = parse_mesh(read(rest_name), label(rest_name))
+        head = validate_frames([rest, V0], [Fr, F0], [label(rest_name), label(frames[0])], first_is_rest=True)
+    else:
+        head = validate_frames([V0], [F0], [where(0)])
+    head.P = FileFrames(len(frames), lambda i: parse_mesh(read(frames[i]), label(frames[i])), where,
+                        head.P[0], head.F)
+    return head
+
+
+def _load_folder(path: Path, lazy: bool = False) -> Animation:
     if (path / "anim.npz").is_file():
-        anim = _load_npz(path / "anim.npz")
+        anim = _load_npz(path / "anim.npz", lazy)
         if (path / "rest.obj").is_file() and anim.rest is None:
             V, F = read_mesh(path / "rest.obj")
             if V.shape == anim.P.shape[1:] and np.array_equal(F, anim.F) and np.all(np.isfinite(V)):
@@ -239,7 +264,7 @@ def _load_folder(path: Path) -> Animation:
     )
     if not names:
         raise SkingimError(f"{path}: no OBJ or PLY frames in this folder")
-    return _load_sequence(names, lambda n: _read_bytes(path / n), lambda n: str(path / n))
+    return _load_sequence(names, lambda n: _read_bytes(path / n), lambda n: str(path / n), lazy)
 
 
 def _load_tar(path: Path) -> Animation:
@@ -273,7 +298,7 @@ def _load_tar(path: Path) -> Animation:
 # npz
 
 
-def _load_npz(path: Path) -> Animation:
+def _load_npz(path: Path, lazy: bool = False) -> Animation:
     try:
         with np.load(path, allow_pickle=False) as d:
             keys = set(d.files)
@@ -281,7 +306,12 @@ def _load_npz(path: Path) -> Animation:
             if missing:
                 raise FormatError(f"{path}: npz lacks {', '.join(sorted(missing))} "
                                   "(expected vertices (k,n,3), faces (m,3), fps)")
-            P = np.asarray(d["vertices"], dtype=np.float64)
+            if lazy:
+                from skingim.io.frames import npz_frames
+
+                P = npz_frames(path)
+            else:
+                P = np.asarray(d["vertices"], dtype=np.float64)
             F = np.asarray(d["faces"])
             fps = check_fps(d["fps"], f"{path} (fps)") if "fps" in keys else 30.0
             rest = np.asarray(d["rest"], dtype=np.float64) if "rest" in keys else None
@@ -305,7 +335,11 @@ def _load_npz(path: Path) -> Animation:
         raise FormatError(f"{path}: vertices has shape {P.shape}, expected (frames, n, 3)")
     if F.ndim != 2 or F.shape[-1] != 3 or not np.issubdtype(F.dtype, np.integer):
         raise FormatError(f"{path}: faces has shape {F.shape} dtype {F.dtype}, expected (m, 3) integers")
-    anim = validate_frames(list(P), [F] * len(P), [f"{path}"] * len(P), stacked=True)
+    if lazy:  # the first frame now, every other one as it is read (NaN checks in `NpyFrames`)
+        anim = validate_frames([P[0]], [F], [f"{path}"], stacked=True)
+        anim.P = P
+    else:
+        anim = validate_frames(list(P), [F] * len(P), [f"{path}"] * len(P), stacked=True)
     anim.fps = fps
     if rest is not None:
         _check_array(rest, f"{path} (rest)", anim.n_vertices)

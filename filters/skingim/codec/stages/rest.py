@@ -32,6 +32,7 @@ from skingim.codec.texture import encode_texture, requantize16, split_texels
 from skingim.codec.vertex_map import decode_vertex_map, encode_vertex_map
 from skingim.errors import SkingimError
 from skingim.gim import QMAX, dequantize, generate_gim, quantize
+from skingim.io.frames import frame_bounds
 from skingim.skinning.maps import decode_ism, decode_wsm, encode_skinning_maps
 from skingim.skinning.sparse import prune_weights
 from skingim.skinning.texel import TexelSkinner
@@ -68,12 +69,12 @@ class RestStage:
 def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
     """One box for positions and centers; the threshold is relative to the smallest frame diagonal,
     so that every frame keeps within it in percent of its own diagonal."""
-    P = np.asarray(anim.P)
+    flo, fhi = frame_bounds(anim.P)  # (k,3) each: one pass over a lazily read input
     V = np.asarray(anim.rest_pose, dtype=np.float64)
-    lo = np.minimum(P.min(axis=(0, 1)), V.min(axis=0))
-    hi = np.maximum(P.max(axis=(0, 1)), V.max(axis=0))
-    diag = float(np.linalg.norm(P.max(axis=(0, 1)) - P.min(axis=(0, 1))))
-    frame_diag = float(np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1).min())
+    lo = np.minimum(flo.min(axis=0), V.min(axis=0))
+    hi = np.maximum(fhi.max(axis=0), V.max(axis=0))
+    diag = float(np.linalg.norm(fhi.max(axis=0) - flo.min(axis=0)))
+    frame_diag = float(np.linalg.norm(fhi - flo, axis=1).min())
     pct = s.threshold_pct
     tau = None if pct is None else float(pct) / 100.0 * frame_diag
     return Box(lo, np.where(hi - lo > 0, hi - lo, 1.0), diag, tau)
@@ -99,7 +100,7 @@ def _rest_gim(V, F, width, box: Box, sample, position_bits, pin_vertices=None):
 
 def _vertex_map(anim, s: EncodeSettings, box: Box, width, sample, rest):
     """Connectivity "original": (rest gim tuple, faces bytes, vertex map bytes, Mv, original dict)."""
-    P = np.asarray(anim.P)
+    P = anim.P  # an array or a FrameSource: only the sampled frames are read
     F = np.asarray(anim.F, dtype=np.int64)
     V = np.asarray(anim.rest_pose, dtype=np.float64)
     k, n = P.shape[:2]

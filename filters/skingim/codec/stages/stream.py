@@ -17,6 +17,13 @@ rest package alone: its own pose member (the temporal prediction restarts), its 
 frame first), scales and corrections (the previous-frame prediction restarts). A segment's poses
 are quantized over its own translation range, and the closed loop skins with them.
 
+Memory: the stage reads the frames one segment at a time (`frames`: an iterable of (first, (f,n,3)
+positions) blocks, e.g. `skingim.io.frames.frame_blocks`), fits the segment's poses there
+(`SkeletonStage.poses`), and codes every candidate of the quality search on that segment before the
+next is read; the coded members go to a temporary file per candidate (`_Spool`) and the losers'
+files are dropped at the end. What it holds is one segment's frames and residuals, and the per-frame
+DT scales; the frame count is not known in advance (open-ended input, `encode_stream`).
+
 ``target_error`` also picks the video quality: five qualities across the codec's range are encoded
 with their corrections and the one with the fewest bytes wins. With ``dt="auto"`` and corrections,
 the stream without a DT video (a constant image; skinning plus corrections) is one more candidate.
@@ -25,34 +32,68 @@ the stream without a DT video (a constant image; skinning plus corrections) is o
 from __future__ import annotations
 
 import io
+import tempfile
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from skingim.animation import Animation, Skeleton
 from skingim.codec.corrections import FIX_STEP, encode_corrections
 from skingim.codec.poses import decode_poses, encode_poses
 from skingim.codec.settings import EncodeSettings
 from skingim.codec.stages.rest import Box, RestStage
+from skingim.errors import SkingimError
 from skingim.video import CODECS, decode_video, encode_video, fill_invalid
 
 __all__ = ["StreamSegment", "StreamStage", "segment_bounds", "stream_stage"]
 
 SEARCH_POINTS = (0.3, 0.5, 0.7, 0.85, 1.0)  # target error: qualities tried, fractions of the codec's range
+COMMON_POSE_KEYS = ("mode", "bits", "bones", "centers")  # pose header fields the same in every segment
+
+
+class _Spool:
+    """Coded members of one candidate stream in an unlinked temporary file: (offset, size) spans."""
+
+    def __init__(self):
+        self._fh = tempfile.TemporaryFile(prefix="skingim-stream-")  # noqa: SIM115 - closed by close()
+        self._end = 0
+
+    def put(self, data: bytes) -> tuple[int, int]:
+        self._fh.seek(self._end)
+        self._fh.write(data)
+        span = (self._end, len(data))
+        self._end += len(data)
+        return span
+
+    def get(self, span: tuple[int, int]) -> bytes:
+        self._fh.seek(span[0])
+        return self._fh.read(span[1])
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 @dataclass
 class StreamSegment:
-    """The members of one segment: frames [first, first + frames)."""
+    """The members of one segment: frames [first, first + frames); the video and corrections are
+    read back from the stage's temporary file (`video`, `fix_bytes`)."""
 
     first: int
     frames: int
     pose_bytes: bytes
     pose_header: dict
-    video: bytes
     scales: np.ndarray  # (frames,3) float32 DT scales
-    fix_bytes: bytes | None
+    spool: _Spool
+    video_span: tuple[int, int]
+    fix_span: tuple[int, int] | None
+
+    @property
+    def video(self) -> bytes:
+        return self.spool.get(self.video_span)
+
+    @property
+    def fix_bytes(self) -> bytes | None:
+        return None if self.fix_span is None else self.spool.get(self.fix_span)
 
 
 @dataclass
@@ -64,37 +105,40 @@ class StreamStage:
     dt: bool
     search: dict | None  # bytes of every candidate of the quality search
     seconds: float
+    frames: int  # frames coded
+
+    def close(self) -> None:
+        """Drop the temporary file of the coded members (after they are written)."""
+        if self.segments:
+            self.segments[0].spool.close()
 
 
-class _Frames:
-    """Targets, skinned texels and residuals of every frame, over the decoded poses."""
+class _Segment:
+    """Targets, skinned texels and residuals of one segment's frames, over its decoded poses."""
 
-    def __init__(self, anim: Animation, rest: RestStage, Rd, Td, qd):
-        self.P, self.rest = np.asarray(anim.P), rest
+    def __init__(self, P: np.ndarray, rest: RestStage, Rd, Td, qd):
+        self.P, self.rest = P, rest
         self.R, self.T, self.q = Rd, Td, qd
+        self._res = None
 
-    def skinned(self, f: int) -> np.ndarray:
-        return self.rest.skinner(self.R[f], self.T[f], None if self.q is None else self.q[f])
+    def skinned(self, i: int) -> np.ndarray:
+        return self.rest.skinner(self.R[i], self.T[i], None if self.q is None else self.q[i])
 
-    def residual(self, f: int) -> np.ndarray:
-        target = np.einsum("nc,nca->na", self.rest.bary, self.P[f][self.rest.Fv].astype(np.float64))
-        return target - self.skinned(f)
+    def residual(self, i: int) -> np.ndarray:
+        """(nv,3) texel targets minus skinned texels of the segment's frame i (computed once)."""
+        if self._res is None:
+            self._res = [None] * len(self.P)
+        if self._res[i] is None:
+            target = np.einsum("nc,nca->na", self.rest.bary, self.P[i][self.rest.Fv])
+            self._res[i] = target - self.skinned(i)
+        return self._res[i]
 
 
-def _poses(skel: Skeleton, V: np.ndarray, bits: int, bounds: list):
-    """Per segment [a, b): poses with the weighted bone centers (rest) as translation origins; and
-    the decoded poses of every frame, as the decoder will have them."""
-    Wv = np.asarray(skel.W, dtype=np.float64)
+def bone_centers(W: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """(b,3) weighted bone centers of the rest pose: the poses' translation origins."""
+    Wv = np.asarray(W, dtype=np.float64)
     mass = Wv.sum(axis=0)
-    bone_c = (Wv.T @ V) / np.where(mass > 0, mass, 1.0)[:, None]
-    coded, dec = [], []
-    for a, b in bounds:
-        data, header = encode_poses(skel.R[a:b], skel.T[a:b], bits=bits, centers=bone_c)
-        coded.append((data, header))
-        dec.append(decode_poses(data, header))
-    Rd, Td = np.concatenate([d[0] for d in dec]), np.concatenate([d[1] for d in dec])
-    qd = None if dec[0][2] is None else np.concatenate([d[2] for d in dec])
-    return coded, (Rd, Td, qd)
+    return (Wv.T @ V) / np.where(mass > 0, mass, 1.0)[:, None]
 
 
 def segment_bounds(k: int, per: int) -> list[tuple[int, int]]:
@@ -102,55 +146,52 @@ def segment_bounds(k: int, per: int) -> list[tuple[int, int]]:
     return [(a, min(a + per, k)) for a in range(0, k, per)]
 
 
-def _scales(fr: _Frames, s: EncodeSettings, box: Box, k: int, use_dt: bool) -> np.ndarray:
-    """(k,3) float32 per-frame DT scales (a tiny constant without the DT video)."""
+def _scales(seg: _Segment, s: EncodeSettings, box: Box, use_dt: bool) -> np.ndarray:
+    """(f,3) float32 per-frame DT scales of a segment (a tiny constant without the DT video)."""
     eps = 1e-6 * box.diag + 1e-30
+    k = len(seg.P)
     out = np.full((k, 3), eps, dtype="<f4")
-    for f in range(k if use_dt else 0):
-        a = np.abs(fr.residual(f))
+    for i in range(k if use_dt else 0):
+        a = np.abs(seg.residual(i))
         if s.dt_scale is not None:
             sc = np.full(3, float(s.dt_scale) / 100.0 * box.diag)
         elif s.scale_quantile >= 1.0:
             sc = a.max(axis=0)
         else:
             sc = np.quantile(a, s.scale_quantile, axis=0)
-        out[f] = np.maximum(sc, eps).astype("<f4")
+        out[i] = np.maximum(sc, eps).astype("<f4")
     return out
 
 
-def _dt_images(fr: _Frames, rest: RestStage, scales: np.ndarray, use_dt: bool, report, a: int, b: int):
-    """The DT video's frames a..b-1 (H,W,3) in [0,1]."""
+def _dt_images(seg: _Segment, rest: RestStage, scales: np.ndarray, use_dt: bool):
+    """The segment's DT video frames (H,W,3) in [0,1]."""
     gi, lin = rest.gi, rest.lin
     H, W = gi.height, gi.width
-    k = len(scales)
-    for f in range(a, b):
+    for i in range(len(seg.P)):
         if use_dt:
-            v = np.clip(0.5 + fr.residual(f) / (2.0 * scales[f].astype(np.float64)), 0.0, 1.0)
+            v = np.clip(0.5 + seg.residual(i) / (2.0 * scales[i].astype(np.float64)), 0.0, 1.0)
         else:
             v = np.full((len(lin), 3), 0.5)
         img = np.full((H * W, 3), 0.5)
         img[lin] = v
-        report(f + 1, k, "DT frames")
         yield fill_invalid(img.reshape(H, W, 3), gi.valid)
 
 
-def _corrections(fr: _Frames, rest: RestStage, s: EncodeSettings, box: Box, scales, video: bytes,
-                 a: int, b: int) -> bytes:
-    """Closed-loop corrections of frames a..b-1: decode the segment's video as the decoder will and
-    correct the texels (the output vertices with connectivity "original") whose error exceeds tau."""
-    k = b - a
+def _corrections(seg: _Segment, rest: RestStage, s: EncodeSettings, box: Box, scales, video: bytes) -> bytes:
+    """Closed-loop corrections of a segment: decode its video as the decoder will and correct the
+    texels (the output vertices with connectivity "original") whose error exceeds tau."""
+    k = len(seg.P)
     step = box.tau * FIX_STEP
     out = []
     with io.BytesIO(video) as fh:
         for i, img in enumerate(decode_video(fh, s.codec, (rest.gi.height, rest.gi.width))):
             if i >= k:
                 break
-            f = a + i
-            dec = (img.reshape(-1, 3)[rest.lin] - 0.5) * (2.0 * scales[f].astype(np.float64))
+            dec = (img.reshape(-1, 3)[rest.lin] - 0.5) * (2.0 * scales[i].astype(np.float64))
             if rest.Mv is not None:
-                err = fr.P[f].astype(np.float64) - rest.Mv @ (fr.skinned(f) + dec)
+                err = seg.P[i] - rest.Mv @ (seg.skinned(i) + dec)
             else:
-                err = fr.residual(f) - dec
+                err = seg.residual(i) - dec
             ids = np.flatnonzero(np.linalg.norm(err, axis=1) > box.tau)
             out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
     bound = rest.Mv.shape[0] if rest.Mv is not None else len(rest.lin)
@@ -170,42 +211,62 @@ def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
     return cands
 
 
-def stream_stage(anim: Animation, s: EncodeSettings, box: Box, skel: Skeleton, rest: RestStage,
-                 report) -> StreamStage:
-    """Encode the stream, segment by segment."""
+def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np.ndarray, fps: float,
+                 report, total: int | None = None) -> StreamStage:
+    """Encode the stream, segment by segment.
+
+    Parameters
+    ----------
+    frames : iterable of (first, P (f,n,3) float64) blocks, one per segment, in frame order
+    sk : SkeletonStage (its `poses` gives each segment's bone transforms)
+    V : (n,3) the rest pose (the bone centers, origins of the pose translations, are over it)
+    fps : playback rate of the video
+    total : frame count when known (progress only)
+    """
     t0 = time.perf_counter()
-    k = anim.n_frames
-    fps = float(anim.fps) if anim.fps and anim.fps > 0 else 30.0
-    bounds = segment_bounds(k, s.segment_frames(fps, k))
-    coded, (Rd, Td, qd) = _poses(skel, np.asarray(anim.rest_pose, dtype=np.float64), s.pose_bits, bounds)
-    fr = _Frames(anim, rest, Rd, Td, qd)
-
-    def encode(use_dt: bool, q):
-        scales = _scales(fr, s, box, k, use_dt)
-        segs, nbytes = [], 0
-        for (a, b), (pose_bytes, header) in zip(bounds, coded, strict=True):
-            with io.BytesIO() as fh:
-                encode_video(_dt_images(fr, rest, scales, use_dt, report, a, b), s.codec, q, fps, out=fh)
-                video = fh.getvalue()
-            fix = _corrections(fr, rest, s, box, scales, video, a, b) if box.tau is not None else None
-            segs.append(StreamSegment(a, b - a, pose_bytes, header, video, scales[a:b], fix))
-            nbytes += len(video) + (len(fix) if fix is not None else 0)
-        return nbytes, segs
-
     cands = _candidates(s, box)
-    search = None
-    if len(cands) > 1:
-        search, best = {}, None
-        for d, q in cands:
-            total, _ = encode(d, q)
-            search[str(q) if d else "no_dt"] = total
-            if best is None or total < best[0]:
-                best = (total, d, q)
-        cands = [best[1:]]
-    use_dt, quality = cands[0]
-    _, segs = encode(use_dt, quality)
-    common = {key: v for key, v in coded[0][1].items() if key in ("mode", "bits", "bones", "centers")}
+    bone_c = bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
+    spools = {c: _Spool() for c in cands}
+    segs = {c: [] for c in cands}
+    nbytes = dict.fromkeys(cands, 0)
+    k = 0
+    try:
+        for a, P in frames:
+            if a != k:
+                raise ValueError(f"segment starts at frame {a}, expected {k}")
+            R, T = sk.poses(a, P)
+            pose_bytes, header = encode_poses(R, T, bits=s.pose_bits, centers=bone_c)
+            seg = _Segment(P, rest, *decode_poses(pose_bytes, header))
+            for use_dt, q in cands:
+                scales = _scales(seg, s, box, use_dt)
+                with io.BytesIO() as fh:
+                    encode_video(_dt_images(seg, rest, scales, use_dt), s.codec, q, fps, out=fh)
+                    video = fh.getvalue()
+                fix = _corrections(seg, rest, s, box, scales, video) if box.tau is not None else None
+                sp = spools[(use_dt, q)]
+                segs[(use_dt, q)].append(StreamSegment(a, len(P), pose_bytes, header, scales, sp,
+                                                       sp.put(video), None if fix is None else sp.put(fix)))
+                nbytes[(use_dt, q)] += len(video) + (len(fix) if fix is not None else 0)
+            k += len(P)
+            report(k, max(k, total or 0), "DT frames")
+    except BaseException:
+        for sp in spools.values():
+            sp.close()
+        raise
+    if k == 0:
+        for sp in spools.values():
+            sp.close()
+        raise SkingimError("no frames to encode")
+    best = min(cands, key=lambda c: nbytes[c])  # the first of equal sizes, as listed
+    search = {str(q) if d else "no_dt": nbytes[(d, q)] for d, q in cands} if len(cands) > 1 else None
+    for c, sp in spools.items():
+        if c != best:
+            sp.close()
+    use_dt, quality = best
+    first = segs[best][0].pose_header
+    common = {key: v for key, v in first.items() if key in COMMON_POSE_KEYS}
     fix_info = None if box.tau is None else {
         "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
         "domain": "vertex" if rest.Mv is not None else "texel", "prediction": "previous-frame"}
-    return StreamStage(segs, common, fix_info, quality, bool(use_dt), search, time.perf_counter() - t0)
+    return StreamStage(segs[best], common, fix_info, quality, bool(use_dt), search,
+                       time.perf_counter() - t0, k)

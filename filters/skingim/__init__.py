@@ -22,6 +22,7 @@ def __getattr__(name):
         "decompose": ("skingim.decompose", "decompose"),
         "DecomposeParams": ("skingim.decompose", "DecomposeParams"),
         "encode_animation": ("skingim.encoder", "encode_animation"),
+        "encode_stream": ("skingim.encoder", "encode_stream"),
         "Decoder": ("skingim.decoder", "Decoder"),
     }
     if name in lazy:

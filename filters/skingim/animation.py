@@ -39,7 +39,8 @@ class Animation:
 
     Attributes
     ----------
-    P : (k,n,3) float64 vertex positions of every frame
+    P : (k,n,3) float64 vertex positions of every frame: an array, or a
+        `skingim.io.frames.FrameSource` that reads frames when indexed (`load_animation(lazy=True)`)
     F : (m,3) int64 triangles shared by all frames
     fps : float playback rate
     name : str
@@ -74,6 +75,7 @@ class Animation:
 
     def bbox_diagonal(self) -> float:
         """Diagonal of the bounding box of all frames."""
-        lo = self.P.min(axis=(0, 1))
-        hi = self.P.max(axis=(0, 1))
-        return float(np.linalg.norm(hi - lo))
+        from skingim.io.frames import frame_bounds
+
+        lo, hi = frame_bounds(self.P)
+        return float(np.linalg.norm(hi.max(axis=0) - lo.min(axis=0)))

@@ -68,12 +68,12 @@ def _held_encode(P, F, path: Path) -> tuple[int, dict]:
 
 def test_encoder_memory_does_not_grow_with_frames(cycle, tmp_path):
     P, F = cycle
-    k1, k2 = 30, 240
+    k1, k2 = 30, 180
     _held_encode(_looped(P, k1), F, tmp_path / "warm.sgim")  # imports and caches: once per process
     held1, s1 = _held_encode(_looped(P, k1), F, tmp_path / "short.sgim")
     held2, s2 = _held_encode(_looped(P, k2), F, tmp_path / "long.sgim")
     assert (s1["frames"], s2["frames"]) == (k1, k2)
-    # Holding the input once as float64 would add (k2 - k1) frames x n x 24 bytes (3 MB here);
+    # Holding the input once as float64 would add (k2 - k1) frames x n x 24 bytes (2.2 MB here);
     # the per-frame state the encoder keeps (DT scales, bounds, segment records) is ~0.2 kB a frame.
     extra_frames = (k2 - k1) * P.shape[1] * 3 * 8
     assert held2 - held1 < 0.1 * extra_frames, (held1, held2, extra_frames)

@@ -150,3 +150,25 @@ def test_encode_stream_from_a_generator(cycle, tmp_path):
         encode_stream((Pl[f] if f != 30 else Pl[f][:-1] for f in range(k)), F, tmp_path / "x.sgim",
                       fps=20.0, first_frames=24, **OPTS)
     assert not (tmp_path / "x.sgim").exists()
+
+
+def test_encode_stream_with_a_given_skeleton(tmp_path):
+    """A given skeleton fixes the bones and weights; every frame's transforms are fitted to them,
+    within a few percent of the rate with the skeleton's own poses."""
+    from skingim.animation import Animation, Skeleton
+
+    d = S.twisting_cylinder(n_vertices=600, frames=40, fps=20.0)
+    P, F = d["vertices"].astype(np.float64), d["faces"].astype(np.int64)
+    opts = dict(skinning="lbs", width=32, codec="vp9", segment_seconds=0.5, max_texel_error=0.5)
+    head = Skeleton(R=d["rotations"][:10], T=d["translations"][:10], W=d["weights"])
+    s = encode_stream(iter(P), F, tmp_path / "s.sgim", fps=20.0, first_frames=10, rest=d["rest_vertices"],
+                      skeleton=head, **opts)
+    full = Animation(P=P, F=F, fps=20.0, rest=d["rest_vertices"],
+                     skeleton=Skeleton(R=d["rotations"], T=d["translations"], W=d["weights"]))
+    ref = encode_animation(full, tmp_path / "ref.sgim", **opts)
+    assert s["frames"] == 40 and s["bones"] == 2
+    assert s["bpvf_total"] <= 1.1 * ref["bpvf_total"], (s["bpvf_total"], ref["bpvf_total"])
+    with Decoder(tmp_path / "s.sgim") as dec:
+        bound = 0.5 / 100 * dec.header.source["diag"]
+        err = max(float(np.linalg.norm(Y - P[f], axis=1).max()) for f, Y in enumerate(dec.frames()))
+    assert err <= bound * (1 + 1e-9), (err, bound)

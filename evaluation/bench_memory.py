@@ -2,12 +2,13 @@
 encoder should peak within 1.5x of 100 frames, the decoder within 1.2x).
 
 horse_gallop is looped (forward and back) to each of `--frames` (100 and 10,000 by default) and
-written as an uncompressed .npz animation; each encode and each decode runs in its own process (the
-peak resident set size, `ru_maxrss`, of a fresh interpreter, imports included) with the codec
-defaults. The encoder reads the input as `skingim encode` does (`load_animation(..., lazy=True)`:
-frames read per segment). The decode pass reads every frame through `Decoder.frames` without
-keeping them, as a player does. Prints one JSON line per run and the ratios of every count to the
-first.
+written as an uncompressed .npz animation; each encode and each decode runs in its own process
+with the codec defaults. The peak is the resident high-water mark of that fresh interpreter,
+imports included: ``VmHWM``, not ``ru_maxrss``, which Linux carries over from this parent process
+through fork and exec (a parent that once held the looped frames would be counted). The encoder
+reads the input as `skingim encode` does (`load_animation(..., lazy=True)`: frames read per
+segment). The decode pass reads every frame through `Decoder.frames` without keeping them, as a
+player does. Prints one JSON line per run and the ratios of every count to the first.
 
 Seeking: on the longest file, the last 10 frames are decoded alone (`Decoder.frames(k - 10, k)`,
 what `skingim decode --frames A:B` runs), with the bytes the container reader was asked for
@@ -41,6 +42,20 @@ DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "dat
 _CHILD = r"""
 import json, resource, sys, time
 mode, src, out = sys.argv[1:4]
+
+def peak_mb():
+    # VmHWM: the high-water resident size of this process's own address space, new at exec.
+    # ru_maxrss is not: Linux carries the parent's high-water mark through fork and exec, so a
+    # child of a parent that once held a long animation would report the parent's peak.
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
 t = time.perf_counter()
 if mode == "encode":
     from skingim.encoder import encode_animation
@@ -62,7 +77,7 @@ else:
         n = sum(1 for _ in d.frames())
     extra = {"frames_decoded": n}
 print(json.dumps({"mode": mode, "seconds": time.perf_counter() - t,
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, **extra}))
+                  "peak_rss_mb": peak_mb(), **extra}))
 """
 
 
@@ -170,7 +185,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="skingim-mem-") as tmp:
         for k in args.frames:
             src = Path(tmp) / f"horse_{k}.npz"
-            np.savez(src, vertices=_looped(P, k).astype(np.float32), faces=F, fps=np.float64(30.0))
+            np.savez(src, vertices=np.asarray(_looped(P, k), dtype=np.float32), faces=F, fps=np.float64(30.0))
             out = Path(tmp) / f"horse_{k}.sgim"
             for mode in ("encode", "decode"):
                 row = {"frames": k, "vertices": int(P.shape[1]), **_child(mode, src, out, params)}

@@ -265,7 +265,7 @@ def encode_job(job: Job, settings: EncodeSettings) -> dict:
     row = {"input": job.input, "output": job.output}
     src, dst = job.src, job.dst
     try:
-        anim = load_animation(src)
+        anim = load_animation(src, lazy=True)  # frames read per segment, then per frame by _errors
         summary = encode_animation(anim, dst, settings)
         summary.update(_errors(anim, dst))
         summary["output"] = job.output

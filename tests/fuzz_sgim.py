@@ -41,11 +41,12 @@ PEAK_BUDGET = 300 << 20  # bytes traced per example
 BATCH = 10  # examples per target between two looks at the clock
 EXITS: collections.Counter = collections.Counter()  # (target, exit code) -> examples
 SEEDS = [("svtav1", "original"), ("svtav1", "gim"), ("ffv1", "original"), ("vp9", "gim"),
-         ("x265", "original"), ("mpeg4q", "gim"), ("mpeg4", "original")]
+         ("x265", "original"), ("mpeg4q", "gim"), ("mpeg4", "original"), ("none", "vertices")]
 
 
 def build_corpus(folder: Path) -> list[Path]:
-    """Small valid streams, one per (codec, connectivity) of `SEEDS`, written into `folder`."""
+    """Small valid streams, one per (codec, connectivity) of `SEEDS`, written into `folder`
+    ("vertices": connectivity "original" with the rest package on the vertices, no video)."""
     from skingim.animation import Animation, Skeleton
     from skingim.encoder import encode_animation
     from skingim.video import available_codecs
@@ -59,12 +60,17 @@ def build_corpus(folder: Path) -> list[Path]:
                      rest=d["rest_vertices"], skeleton=skel)
     out = []
     for codec, conn in SEEDS:
-        if codec not in avail:
+        if codec not in avail and conn != "vertices":
             continue
         p = folder / f"seed_{codec}_{conn}.sgim"
         if not p.exists():
             with contextlib.redirect_stderr(io.StringIO()):
-                encode_animation(anim, p, width=32, skinning="orcs", codec=codec, dt=True, connectivity=conn)
+                if conn == "vertices":
+                    encode_animation(anim, p, skinning="orcs", connectivity="original",
+                                     rest_domain="vertices")
+                else:
+                    encode_animation(anim, p, width=32, skinning="orcs", codec=codec, dt=True,
+                                     connectivity=conn)
         out.append(p)
     return out
 

@@ -46,11 +46,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
 STAGES = ("decomposition", "geometry_image", "vertex_map", "skinning_maps", "rest_members")
+REST_DOMAINS = ("auto", "vertices", "gim")
 # (module, attribute) of the calls the timeline records
 _REST = "skingim.codec.stages.rest"
 _HOOKS = [("skingim.codec.stages.skeleton", "_decompose_long"), (_REST, "_rest_gim"),
           (_REST, "original_vertex_map"), (_REST, "prune_weights"), (_REST, "decode_wsm"),
-          ("skingim.codec.stages.stream", "encode_video")]
+          ("skingim.codec.stages.stream", "encode_video"), ("skingim.codec.encoder", "stream_stage")]
 
 
 def _hook(events: list, results: dict):
@@ -81,18 +82,21 @@ def _stage_seconds(events: list, t0: float, t_static: float, t_end: float, cpu: 
 
     dec = sum(b - a for a, b in spans("_decompose_long"))
     gims = spans("_rest_gim")
+    video = sum(b - a for a, b in spans("encode_video"))
+    common = {"decomposition": dec, "static": t_static - t0, "per_frame": t_end - t_static,
+              "video_encode": video, "geometry_images_built": len(gims)}
+    if not gims:  # rest domain "vertices": the rest members (Draco mesh, weights) follow the decomposition
+        return {**common, "geometry_image": 0.0, "vertex_map": 0.0, "skinning_maps": 0.0,
+                "rest_members": t_static - t0 - dec}
     gim = sum(b - a for a, b in gims)
     maps_start = spans("prune_weights")[0][0]
     maps_end = spans("decode_wsm")[0][1]
     vmap = maps_start - gims[0][1] - sum(b - a for a, b in gims[1:])
-    video = sum(b - a for a, b in spans("encode_video"))
-    return {"decomposition": dec, "geometry_image": gim, "vertex_map": vmap,
-            "skinning_maps": maps_end - maps_start, "rest_members": t_static - maps_end,
-            "static": t_static - t0, "per_frame": t_end - t_static, "video_encode": video,
-            "geometry_images_built": len(gims)}
+    return {**common, "geometry_image": gim, "vertex_map": vmap, "skinning_maps": maps_end - maps_start,
+            "rest_members": t_static - maps_end}
 
 
-def child(level: int, frames: int | None, out_dir: Path) -> dict:
+def child(level: int, frames: int | None, out_dir: Path, rest_domain: str = "auto") -> dict:
     from skingim.animation import Animation
     from skingim.decompose import decomposition_errors, lbs
 
@@ -108,20 +112,20 @@ def child(level: int, frames: int | None, out_dir: Path) -> dict:
 
     path = out_dir / f"scale_{level}.sgim"
     t0, c0 = time.perf_counter(), time.process_time()
-    enc = encode_animation(anim, path)
+    enc = encode_animation(anim, path, rest_domain=rest_domain)
     t_end, c_end = time.perf_counter(), time.process_time()
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB on Linux
     sec = _stage_seconds(events, t0, t0 + enc["seconds_static"], t_end)
     # CPU seconds (all threads of the process): less disturbed than wall time by the other
-    # processes of a shared machine. The static part ends just before the first video encode.
-    first_video = next(e for e in events if e[0] == "encode_video")
-    cpu = _stage_seconds(events, c0, first_video[3], c_end, cpu=True)
+    # processes of a shared machine. The static part ends where the stream stage starts.
+    first_stream = next(e for e in events if e[0] == "stream_stage")
+    cpu = _stage_seconds(events, c0, first_stream[3], c_end, cpu=True)
 
     # quality beside the time: the decomposition's LBS error, the vertex-map fit, the output error
     skel = results["_decompose_long"]
     P = np.asarray(anim.P, dtype=np.float64)
     dec_err = decomposition_errors(P, lbs(P[0], skel.W, skel.R, skel.T))
-    fit = results["original_vertex_map"][2]
+    fit = results["original_vertex_map"][2] if "original_vertex_map" in results else None
     from skingim.decoder import Decoder
 
     vmax, vmean = [], []
@@ -142,8 +146,9 @@ def child(level: int, frames: int | None, out_dir: Path) -> dict:
         "bound_pct": enc["max_texel_error_pct"], "dt": enc["dt"], "width": enc["width"],
         "texels": enc["texels"], "quality_search": enc.get("quality_search"),
         "decomposition_rmse_pct": dec_err["rmse_pct"], "decomposition_kg": dec_err["kg_error"],
-        "vertex_map_fit_max_pct": float(fit.max()) * 100.0 / frame_diag,
-        "vertex_map_fit_mean_pct": float(fit.mean()) * 100.0 / frame_diag,
+        "rest_domain": enc.get("rest_domain"),
+        "vertex_map_fit_max_pct": None if fit is None else float(fit.max()) * 100.0 / frame_diag,
+        "vertex_map_fit_mean_pct": None if fit is None else float(fit.mean()) * 100.0 / frame_diag,
     }
 
 
@@ -164,17 +169,20 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="folder for the .sgim files (default a temp folder)")
     ap.add_argument("--threads", type=int, default=1,
                     help="BLAS threads of each run (default 1: CPU seconds then count work, not spinning)")
+    ap.add_argument("--rest-domain", choices=REST_DOMAINS, default="auto",
+                    help="the encoder's rest domain (default auto: vertices for the input's mesh)")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
-        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out))) + "\n")
+        sys.stdout.write(json.dumps(child(a.child, a.frames, Path(a.out), a.rest_domain)) + "\n")
         return 0
     levels = [int(x) for x in a.levels.split(",")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(a.out or tmp)
         for lv in levels:
-            cmd = [sys.executable, __file__, "--child", str(lv), "--out", str(out)]
+            cmd = [sys.executable, __file__, "--child", str(lv), "--out", str(out),
+                   "--rest-domain", a.rest_domain]
             if a.frames:
                 cmd += ["--frames", str(a.frames)]
             env = dict(os.environ)

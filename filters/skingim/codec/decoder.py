@@ -82,6 +82,8 @@ class Decoder:
         try:
             self.manifest = self.reader.manifest
             m = self.header = Manifest.from_json(self.manifest, path)
+            self.n_frames, self.fps, self.connectivity = m.video.frames, m.video.fps, m.connectivity
+            self.video = self.manifest["video"]
             if m.rest_domain == "vertices":
                 self._open_vertices(m)
             else:
@@ -121,8 +123,6 @@ class Decoder:
         self.gim = self.lin = self.map = None
         self.rest_vertices = X
         self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
-        self.n_frames, self.fps, self.connectivity = m.video.frames, m.video.fps, m.connectivity
-        self.video = self.manifest["video"]
         self.n_vertices = n
 
     def _open_gim(self, m: Manifest) -> None:
@@ -130,13 +130,11 @@ class Decoder:
         gi, ism, wsm, cor = read_rest_package(self.reader, m)
         self.gim, self.lin = gi, gi.vertex_texels()
         self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
-        b, k = m.skeleton.bones, m.video.frames
+        b = m.skeleton.bones
         idx, w = decode_ism(ism, m.map_bits), decode_wsm(wsm, m.map_bits)
         if idx.size and idx.max() >= b:
             raise FormatError("index skinning map refers to a bone beyond the skeleton")
         self.skinner = TexelSkinner(X, idx, w, b, m.skinning, self._centers(gi, X, idx, w, cor))
-        self.n_frames, self.fps, self.connectivity = k, m.video.fps, m.connectivity
-        self.video = self.manifest["video"]
         self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
         if m.original is not None:
             o = m.original

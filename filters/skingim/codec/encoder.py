@@ -214,52 +214,35 @@ def segment_header(seg) -> bytes:
 
 def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
               st: StreamStage) -> Manifest:
-    gi, skel, k = rest.gi, sk.skel, st.frames
-    fps = _fps(anim)
-    members = list(rest.members)
-    if rest.domain == "vertices":
-        return _vertex_manifest(anim, s, box, sk, rest, st, fps, members)
+    gi, k, fps = rest.gi, st.frames, _fps(anim)
+    common = dict(  # the fields both rest domains fill alike
+        offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
+        skeleton=_skeleton(sk.skel, sk.source), skinning=sk.skinning,
+        centers=s.centers if sk.skinning == "orcs" else None, poses={"member": "poses", **st.pose_header},
+        source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
+                "fps": fps, "diag": box.diag},
+        members=list(rest.members), segment_frames=st.segments[0].frames, segment_count=len(st.segments),
+        corrections=None if st.fix_info is None else Corrections(**st.fix_info))
+    if rest.domain == "vertices":  # no geometry image, no DT video (see `skingim.codec.manifest`)
+        return Manifest(
+            gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
+            map_bits=0, video=Video("", "", None, (0, 0), k, fps), dt=False, connectivity="original",
+            original=Original(**rest.original), metadata={"tool": "skingim", "skeleton_source": sk.source},
+            rest_domain="vertices", **common)
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
         position_bits=s.gim_position_bits(), strip_triangles=int(len(gi.strip)),
-        excluded_cells=int(len(gi.excluded_cells)),
-        offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
-        skeleton=_skeleton(skel, sk.source),
-        skinning=sk.skinning, map_bits=sk.map_bits, centers=s.centers if sk.skinning == "orcs" else None,
-        video=Video("dt_video", s.codec, st.quality, (gi.height, gi.width), k, fps),
-        poses={"member": "poses", **st.pose_header}, dt=st.dt, connectivity=s.connectivity,
-        source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
-                "fps": fps, "diag": box.diag},
-        members=members, segment_frames=st.segments[0].frames, segment_count=len(st.segments),
-        corrections=None if st.fix_info is None else Corrections(**st.fix_info),
-        original=None if rest.original is None else Original(**rest.original),
+        excluded_cells=int(len(gi.excluded_cells)), map_bits=sk.map_bits,
+        video=Video("dt_video", s.codec, st.quality, (gi.height, gi.width), k, fps), dt=st.dt,
+        connectivity=s.connectivity, original=None if rest.original is None else Original(**rest.original),
         metadata={"tool": "skingim", "width": rest.width, "skeleton_source": sk.source,
-                  "scale_quantile": s.scale_quantile, "quality_search": st.search})
+                  "scale_quantile": s.scale_quantile, "quality_search": st.search}, **common)
 
 
 def _skeleton(skel, source: str) -> Skeleton:
     b = skel.n_bones
     return Skeleton(b, list(skel.names) if skel.names else [f"bone{j}" for j in range(b)],
                     [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))], source)
-
-
-def _vertex_manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
-                     st: StreamStage, fps: float, members: list) -> Manifest:
-    """Rest domain "vertices": no geometry image, no DT video (see `skingim.codec.manifest`)."""
-    k = st.frames
-    return Manifest(
-        gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
-        offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
-        skeleton=_skeleton(sk.skel, sk.source), skinning=sk.skinning, map_bits=0,
-        centers=s.centers if sk.skinning == "orcs" else None,
-        video=Video("", "", None, (0, 0), k, fps), poses={"member": "poses", **st.pose_header}, dt=False,
-        connectivity="original",
-        source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
-                "fps": fps, "diag": box.diag},
-        members=members, segment_frames=st.segments[0].frames, segment_count=len(st.segments),
-        corrections=None if st.fix_info is None else Corrections(**st.fix_info),
-        original=Original(**rest.original), metadata={"tool": "skingim", "skeleton_source": sk.source},
-        rest_domain="vertices")
 
 
 def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dict:

@@ -31,7 +31,8 @@ MESH_COMPRESSION_LEVEL = 10
 INDEX_ATTRIBUTE = 0  # the generic attribute's unique id
 
 
-def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size) -> tuple[bytes, np.ndarray]:
+def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo,
+                     size) -> tuple[bytes, np.ndarray, np.ndarray]:
     """Code the rest mesh.
 
     Parameters
@@ -42,7 +43,8 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size) -> tuple
 
     Returns
     -------
-    (bytes, order (n,) int64): position j of the Draco vertex order holds input vertex order[j].
+    (bytes, order (n,) int64, rest (n,3) float64): position j of the Draco vertex order holds input
+    vertex order[j]; rest is the decoded (quantized) rest pose, as `decode_rest_mesh` gives it.
 
     Raises ValueError when Draco does not keep the mesh's vertices and faces as they are.
     """
@@ -57,12 +59,12 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size) -> tuple
         quantization_range=float(np.max(size)),
         generic_attributes={INDEX_ATTRIBUTE: np.arange(n, dtype=np.uint32).reshape(-1, 1)}))
     try:
-        _, Fd, order = decode_rest_mesh(data, n, len(F))
+        X, Fd, order = decode_rest_mesh(data, n, len(F))
     except FormatError as exc:
         raise ValueError(f"Draco does not keep this mesh: {exc}") from None
     if not np.array_equal(Fd, canonical_faces(F)):
         raise ValueError("Draco does not keep this mesh's faces (degenerate or repeated faces)")
-    return data, order
+    return data, order, X
 
 
 def decode_rest_mesh(data: bytes, n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -32,7 +32,7 @@ from skingim.animation import Animation
 from skingim.codec.faces import canonical_faces, encode_faces
 from skingim.codec.maps import encode_map
 from skingim.codec.mask import encode_mask
-from skingim.codec.rest_mesh import decode_rest_mesh, encode_rest_mesh
+from skingim.codec.rest_mesh import encode_rest_mesh
 from skingim.codec.seam import encode_seam
 from skingim.codec.settings import EncodeSettings, auto_width
 from skingim.codec.stages.skeleton import SkeletonStage
@@ -176,8 +176,7 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     n, b = anim.n_vertices, sk.skel.n_bones
     report(1, 4, "rest mesh")
     q = vertex_position_bits(box, s)
-    mesh, order = encode_rest_mesh(V, F, q, box.lo, box.size)
-    X, _, _ = decode_rest_mesh(mesh, n, len(F))
+    mesh, order, X = encode_rest_mesh(V, F, q, box.lo, box.size)  # X: the decoder's rest pose
     report(2, 4, "vertex weights")
     K = min(MAX_INFLUENCES, b)
     wb = s.resolved_weight_bits()

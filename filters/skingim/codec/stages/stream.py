@@ -259,13 +259,16 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
             R, T = sk.poses(a, P)
             pose_bytes, header = encode_poses(R, T, bits=pose_bits, centers=bone_c)
             seg = _Segment(P, rest, *decode_poses(pose_bytes, header))
+            seg_scales = {}  # use_dt -> the segment's DT scales (the same for every quality)
             for use_dt, q in cands:
                 sp = spools[(use_dt, q)]
                 if vertices:
                     scales, video = None, None
                     fix = _vertex_corrections(seg, box) if box.tau is not None else None
                 else:
-                    scales = _scales(seg, s, box, use_dt)
+                    if use_dt not in seg_scales:
+                        seg_scales[use_dt] = _scales(seg, s, box, use_dt)
+                    scales = seg_scales[use_dt]
                     with io.BytesIO() as fh:
                         encode_video(_dt_images(seg, rest, scales, use_dt), s.codec, q, fps, out=fh)
                         video = fh.getvalue()

@@ -43,7 +43,9 @@ def test_expected_backends_present():
 def test_encoding_leaves_every_thread_time_shared(codec):
     # libsvtav1 run by root moves its threads and the caller's to SCHED_FIFO 99, which every later
     # child process inherits; the encoder must hand them back (a CI run once starved on this).
-    threads = lambda: {os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}  # noqa: E731
+    def threads():
+        return {os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}
+
     before = threads()
     assume_shared = before <= {os.SCHED_OTHER, getattr(os, "SCHED_BATCH", -1), getattr(os, "SCHED_IDLE", -1)}
     if not assume_shared:

@@ -213,11 +213,18 @@ def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple
         if enc == "canon-lzma":
             out["faces"] = ("lzma", 12 * f, True)
         out["vertex_map"] = ("lzma", 14 * n, True)
-    fx = m.get("stream", {}).get("dt_fix")
-    if isinstance(fx, dict):
-        bound = s["vertices"] if fx.get("domain") == "vertex" else tex
-        out[str(fx.get("member", "dt_fix"))] = ("lzma", 4 * (k + 4 * k * bound), False)
+    out.update(_fix_bound(m, k, s["vertices"], tex))
     return out
+
+
+def _fix_bound(m: dict, k: int, vertices: int, texels: int) -> dict[str, tuple[str, int, bool]]:
+    """The corrections member's bound, when the manifest declares one: k frames of at most every
+    output vertex (domain "vertex") or texel corrected."""
+    fx = m.get("stream", {}).get("dt_fix")
+    if not isinstance(fx, dict):
+        return {}
+    count = vertices if fx.get("domain") == "vertex" else texels
+    return {str(fx.get("member", "dt_fix")): ("lzma", 4 * (k + 4 * k * count), False)}
 
 
 def _poses_bound(s: dict, m: dict) -> tuple[str, int, bool]:
@@ -236,9 +243,7 @@ def _vertex_bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
     k, n, K = s["frames"], s["vertices"], s["influences"]
     out = {"weights": ("lzma", weights_size(n, K, s["bones"], s["weight_bits"]), False),
            "centers": ("lzma", 12 * n, True), "poses": _poses_bound(s, m)}
-    fx = m.get("stream", {}).get("dt_fix")
-    if isinstance(fx, dict):
-        out[str(fx.get("member", "dt_fix"))] = ("lzma", 4 * (k + 4 * k * n), False)
+    out.update(_fix_bound(m, k, n, n))
     return out
 
 

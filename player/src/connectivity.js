@@ -30,48 +30,78 @@ export function draco() {
   return dracoPromise;
 }
 
-async function dracoDecode(data, n, m) {
+/**
+ * Decode a Draco mesh -> {P: Float32Array (3 np) positions, Fd: Uint32Array (3 nf) faces in Draco's
+ * numbering, G: Uint32Array (np) of its one-component generic attribute, or null}. `what` names the
+ * member in errors; `check(np, nf)` throws when the counts are not the stored ones (before any
+ * attribute is read back); with `generic` the generic attribute must be there.
+ */
+export async function decodeDracoMesh(data, what, check, generic = false) {
   const D = await draco();
   const t0 = performance.now();
   const dec = new D.Decoder();
   const buf = new D.DecoderBuffer();
   const mesh = new D.Mesh();
+  const malloc = [];
+  const alloc = (nb) => { const p = D._malloc(nb); malloc.push(p); return p; };
   try {
     buf.Init(new Int8Array(data.buffer, data.byteOffset, data.byteLength), data.byteLength);
     const st = dec.DecodeBufferToMesh(buf, mesh);
-    if (!st.ok() || mesh.ptr === 0) throw new FormatError(`faces member is corrupt: ${st.error_msg()}`);
-    const nf = mesh.num_faces(), np = mesh.num_points();
-    if (np !== n || nf !== m) throw new FormatError('faces member does not hold the stored vertex and face counts');
-    const attr = dec.GetAttribute(mesh, dec.GetAttributeId(mesh, D.POSITION));
-    const nb = np * 3 * 4;
-    let ptr = D._malloc(nb);
-    dec.GetAttributeDataArrayForAllPoints(mesh, attr, D.DT_FLOAT32, nb, ptr);
+    if (!st.ok() || mesh.ptr === 0) throw new FormatError(`${what} is corrupt: ${st.error_msg()}`);
+    const np = mesh.num_points(), nf = mesh.num_faces();
+    check(np, nf);
+    const pid = dec.GetAttributeId(mesh, D.POSITION);
+    const gid = generic ? dec.GetAttributeId(mesh, D.GENERIC) : -1;
+    if (pid < 0 || (generic && gid < 0)) throw new FormatError(`${what} lacks its positions or its input-index attribute`);
+    let ptr = alloc(Math.max(4, np * 12));
+    dec.GetAttributeDataArrayForAllPoints(mesh, dec.GetAttribute(mesh, pid), D.DT_FLOAT32, np * 12, ptr);
     const P = new Float32Array(D.HEAPF32.buffer, ptr, np * 3).slice();
-    D._free(ptr);
-    ptr = D._malloc(nf * 12);
+    let G = null;
+    if (generic) {
+      const gattr = dec.GetAttribute(mesh, gid);
+      if (gattr.num_components() !== 1) throw new FormatError(`${what}: the input-index attribute is not one value per vertex`);
+      ptr = alloc(Math.max(4, np * 4));
+      dec.GetAttributeDataArrayForAllPoints(mesh, gattr, D.DT_UINT32, np * 4, ptr);
+      G = new Uint32Array(D.HEAPU32.buffer, ptr, np).slice();
+    }
+    ptr = alloc(Math.max(4, nf * 12));
     dec.GetTrianglesUInt32Array(mesh, nf * 12, ptr);
     const Fd = new Uint32Array(D.HEAPU32.buffer, ptr, nf * 3).slice();
-    D._free(ptr);
-    const order = new Int32Array(n);
-    const seen = new Uint8Array(n);
-    for (let j = 0; j < n; j++) {
-      const v = Math.round(P[3 * j]);
-      if (v < 0 || v >= n || seen[v]) throw new FormatError('faces member does not hold the stored vertex and face counts');
-      seen[v] = 1;
-      order[j] = v;
-    }
-    const F = new Uint32Array(3 * nf);
-    for (let i = 0; i < 3 * nf; i++) {
-      if (Fd[i] >= n) throw new FormatError('faces member refers to vertices outside the mesh');
-      F[i] = order[Fd[i]];
-    }
     dracoStats.ms = performance.now() - t0;
-    return { faces: F, order };
+    return { P, Fd, G };
   } finally {
+    for (const p of malloc) D._free(p);
     D.destroy(mesh);
     D.destroy(buf);
     D.destroy(dec);
   }
+}
+
+/** The faces of a Draco mesh in the input's numbering: Draco vertex j is input vertex order[j]. */
+export function renumberFaces(Fd, order, what) {
+  const n = order.length;
+  const F = new Uint32Array(Fd.length);
+  for (let i = 0; i < Fd.length; i++) {
+    if (Fd[i] >= n) throw new FormatError(`${what} refers to vertices outside the mesh`);
+    F[i] = order[Fd[i]];
+  }
+  return F;
+}
+
+async function dracoDecode(data, n, m) {
+  const counts = 'faces member does not hold the stored vertex and face counts';
+  const { P, Fd } = await decodeDracoMesh(data, 'faces member', (np, nf) => {
+    if (np !== n || nf !== m) throw new FormatError(counts);
+  });
+  const order = new Int32Array(n);
+  const seen = new Uint8Array(n);
+  for (let j = 0; j < n; j++) {
+    const v = Math.round(P[3 * j]);
+    if (v < 0 || v >= n || seen[v]) throw new FormatError(counts);
+    seen[v] = 1;
+    order[j] = v;
+  }
+  return { faces: renumberFaces(Fd, order, 'faces member'), order };
 }
 
 /** decode_faces -> {faces: Uint32Array (3m), order: Int32Array (n)}. */

@@ -5,7 +5,7 @@
 // arrays come back in the input's vertex order, ready to upload as vertex attributes.
 
 import { fromBytePlanesZigzag, unxz } from './bytes.js';
-import { draco, dracoStats } from './connectivity.js';
+import { decodeDracoMesh, renumberFaces } from './connectivity.js';
 import { get } from './decoder.js';
 import { FormatError } from './errors.js';
 
@@ -14,60 +14,24 @@ import { FormatError } from './errors.js';
  * order: Int32Array (n): Draco vertex j is input vertex order[j] (the traversal order)}.
  */
 export async function decodeVertexMesh(data, n, m) {
-  const D = await draco();
-  const t0 = performance.now();
-  const dec = new D.Decoder();
-  const buf = new D.DecoderBuffer();
-  const mesh = new D.Mesh();
-  const malloc = [];
-  const alloc = (nb) => { const p = D._malloc(nb); malloc.push(p); return p; };
-  try {
-    buf.Init(new Int8Array(data.buffer, data.byteOffset, data.byteLength), data.byteLength);
-    const st = dec.DecodeBufferToMesh(buf, mesh);
-    if (!st.ok() || mesh.ptr === 0) throw new FormatError(`mesh member is corrupt: ${st.error_msg()}`);
-    const np = mesh.num_points(), nf = mesh.num_faces();
+  const { P, Fd, G: idx } = await decodeDracoMesh(data, 'mesh member', (np, nf) => {
     if (np !== n || nf !== m) {
       throw new FormatError(`mesh member holds ${np} vertices and ${nf} faces, the manifest ${n} and ${m}`);
     }
-    const pid = dec.GetAttributeId(mesh, D.POSITION);
-    const gid = dec.GetAttributeId(mesh, D.GENERIC);
-    if (pid < 0 || gid < 0) throw new FormatError('mesh member lacks its positions or its input-index attribute');
-    const gattr = dec.GetAttribute(mesh, gid);
-    if (gattr.num_components() !== 1) throw new FormatError('mesh member: the input-index attribute is not one value per vertex');
-    let ptr = alloc(np * 12);
-    dec.GetAttributeDataArrayForAllPoints(mesh, dec.GetAttribute(mesh, pid), D.DT_FLOAT32, np * 12, ptr);
-    const P = new Float32Array(D.HEAPF32.buffer, ptr, np * 3).slice();
-    ptr = alloc(Math.max(4, np * 4));
-    dec.GetAttributeDataArrayForAllPoints(mesh, gattr, D.DT_UINT32, np * 4, ptr);
-    const idx = new Uint32Array(D.HEAPU32.buffer, ptr, np).slice();
-    ptr = alloc(Math.max(4, nf * 12));
-    dec.GetTrianglesUInt32Array(mesh, nf * 12, ptr);
-    const Fd = new Uint32Array(D.HEAPU32.buffer, ptr, nf * 3).slice();
-    const seen = new Uint8Array(n);
-    const order = new Int32Array(n);
-    const rest = new Float32Array(3 * n);
-    for (let j = 0; j < n; j++) {
-      const v = idx[j];
-      if (v >= n || seen[v]) throw new FormatError('mesh member: the input indices are not a permutation of the vertices');
-      seen[v] = 1;
-      order[j] = v;
-      rest[3 * v] = P[3 * j];
-      rest[3 * v + 1] = P[3 * j + 1];
-      rest[3 * v + 2] = P[3 * j + 2];
-    }
-    const faces = new Uint32Array(3 * nf);
-    for (let i = 0; i < 3 * nf; i++) {
-      if (Fd[i] >= n) throw new FormatError('mesh member refers to vertices outside the mesh');
-      faces[i] = order[Fd[i]];
-    }
-    dracoStats.ms = performance.now() - t0;
-    return { rest, faces, order };
-  } finally {
-    for (const p of malloc) D._free(p);
-    D.destroy(mesh);
-    D.destroy(buf);
-    D.destroy(dec);
+  }, true);
+  const seen = new Uint8Array(n);
+  const order = new Int32Array(n);
+  const rest = new Float32Array(3 * n);
+  for (let j = 0; j < n; j++) {
+    const v = idx[j];
+    if (v >= n || seen[v]) throw new FormatError('mesh member: the input indices are not a permutation of the vertices');
+    seen[v] = 1;
+    order[j] = v;
+    rest[3 * v] = P[3 * j];
+    rest[3 * v + 1] = P[3 * j + 1];
+    rest[3 * v + 2] = P[3 * j + 2];
   }
+  return { rest, faces: renumberFaces(Fd, order, 'mesh member'), order };
 }
 
 /**

@@ -59,6 +59,9 @@ CASES = {
     # a tighter bound: more weight bits (above 8: the weights member's two-byte streams)
     "cow_original_fine": ("elastic_cow", ["--connectivity", "original", "--max-texel-error", "0.03"],
                           "vertices"),
+    # the residual basis (a 12-frame clip is too short for the size choice to take one: fixed count)
+    "cow_original_basis": ("elastic_cow", ["--connectivity", "original", "--basis-components", "6"],
+                           "vertices"),
     "horse_gim_orcs_dt": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
                                            "--bones", "16"], "gim"),
     # a DT video is a texture: it needs the geometry image (rest domain gim)
@@ -169,6 +172,8 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
             assert api["stats"]["restDomain"] == CASES[name][2]
             if name == "cow_original_fine":
                 assert d.manifest["original"]["weight_bits"] > 8
+            if name == "cow_original_basis":
+                assert d.manifest["stream"]["basis"]["components"] == 6
         worst = 0.0
         for f in (0, 5, FRAMES - 1):
             js = np.asarray(browser.execute_script(f"return window.skingim.readback({f})"), dtype=np.float64)

@@ -35,7 +35,8 @@ from datasets_scripts import synthetic as S  # noqa: E402
                                                                            marks=pytest.mark.slow)])
 def test_default_bounds_every_vertex_of_every_frame(name, datasets, tmp_path):
     """Every output vertex of every frame within the correction threshold (0.3 % of the smallest
-    frame diagonal), the rest members those of the vertex domain, and the bytes the golden file's."""
+    frame diagonal), the rest members those of the vertex domain (with the residual basis when the
+    encoder chose one), and the bytes the golden file's."""
     out = tmp_path / f"{name}.sgim"
     make_golden.encode_case(datasets, name, out)
     assert out.read_bytes() == (GOLDEN / f"{name}.sgim").read_bytes()
@@ -44,8 +45,10 @@ def test_default_bounds_every_vertex_of_every_frame(name, datasets, tmp_path):
     tau = 0.3 / 100 * np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1).min()
     with Decoder(out) as d, ContainerReader(out) as r:
         assert d.header.rest_domain == "vertices" and d.map is None and d.gim is None
-        assert r.manifest["members"] == ["mesh", "weights"]
-        assert r.manifest["segments"]["members"] == ["header", "poses", "dt_fix"]
+        # the 30 elastic frames take a residual basis, the 12 gallop frames do not (size choice)
+        basis = name.startswith("elastic_cow")
+        assert r.manifest["members"] == ["mesh", "weights"] + ["basis"] * basis
+        assert r.manifest["segments"]["members"] == ["header", "poses"] + ["coefs"] * basis + ["dt_fix"]
         assert "gim" not in r.manifest and r.manifest["dt"] is False
         np.testing.assert_array_equal(d.faces, canonical_faces(anim.F))  # the input's faces, winding kept
         err = np.stack([np.linalg.norm(Y - P[f], axis=1) for f, Y in enumerate(d.frames())])

@@ -244,6 +244,12 @@ def _vertex_bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
     out = {"weights": ("lzma", weights_size(n, K, s["bones"], s["weight_bits"]), False),
            "centers": ("lzma", 12 * n, True), "poses": _poses_bound(s, m)}
     out.update(_fix_bound(m, k, n, n))
+    b = m.get("stream", {}).get("basis")
+    if b is not None:  # the residual basis: 3n values per component, m coefficients per frame
+        from skingim.codec.basis import BasisInfo
+
+        c = BasisInfo.from_json(b).components
+        out.update({"basis": ("lzma", 12 * c * n, True), "coefs": ("lzma", 4 * c * k, True)})
     return out
 
 

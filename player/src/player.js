@@ -9,6 +9,7 @@
 // For tests and measurements the page exposes `window.skingim` (state, error, stats, and
 // `readback(frame)`: the positions the vertex shader computed for that frame).
 
+import { basisInfo, decodeBasis, decodeCoefs, denseFix } from './basis.js';
 import { xzStats } from './bytes.js';
 import { decodeFaces, decodeVertexMap, dracoStats } from './connectivity.js';
 import { ContainerStream, parseSegmentHeader, SEGM_SIZE } from './container.js';
@@ -177,7 +178,8 @@ class Player {
     this.playing = false;
     this.error = null;
     this.restPromise = null;
-    this.decoded = new Map(); // segment index -> {first, frames, poses, scales, fixes, video}
+    this.decoded = new Map(); // segment index -> {first, frames, poses, scales, fixes, coefs, video}
+    this.basis = null; // the residual basis {m, scales, fields, ids} (vertex-domain rest package)
     this.pendingSeg = new Map(); // segment index -> promise of its decode
     this.rawSeg = new Map(); // segment index -> members (kept: a few hundred bytes a frame)
     this.waiters = [];
@@ -245,6 +247,13 @@ class Player {
         // the input mesh itself: rest positions, faces and influences per vertex (no textures)
         rest = await readVertexRestPackage(this.cs.restMembers, m);
         mesh = { n: rest.n, faces: rest.faces, original: true };
+        if (m.stream.basis != null) { // the residual basis: a dense correction set per frame
+          this.basis = basisInfo(m.stream.basis);
+          const d = this.cs.restMembers.get('basis');
+          if (!d) throw new FormatError('member basis is missing');
+          this.basis.fields = await decodeBasis(d, rest.order, this.basis);
+          this.basis.ids = Int32Array.from({ length: rest.n }, (_, i) => i);
+        }
       } else {
         rest = await readRestPackage(this.cs.restMembers, m);
         const idx = decodeIsm(rest.ismPlanes, rest.mapBits);
@@ -278,7 +287,7 @@ class Player {
       this.renderer.setup(rest, mesh, {
         method: m.skinning.method, bones: b,
         video: v ? { pw: v.pw, ph: v.ph, maxValue: v.maxValue } : null,
-        fix: fx ? { domain: fx.domain || 'texel' } : null,
+        fix: fx || this.basis ? { domain: fx ? fx.domain || 'texel' : 'vertex' } : null,
       });
       this.api.stats.gpuSetupMs = performance.now() - ts;
       this.restMs = performance.now() - t0;
@@ -403,6 +412,7 @@ class Player {
       fixes = await decodeFixes(sm(fx.member), frames, bound, +fx.step, (fx.prediction || 'none') === 'previous-frame');
       if (domain === 'texel') for (const f of fixes) for (let j = 0; j < f.ids.length; j++) f.ids[j] = this.rest.lin[f.ids[j]];
     }
+    const coefs = this.basis ? await decodeCoefs(sm(m.stream.basis.coefs || 'coefs'), frames, this.basis.m) : null;
     let video = null;
     if (this.useDT) {
       const t0 = performance.now();
@@ -412,7 +422,7 @@ class Player {
       video.close();
       this.api.stats.videoDecodeMs = (this.api.stats.videoDecodeMs || 0) + performance.now() - t0;
     }
-    return { first, frames, poses, scales, fixes, video };
+    return { first, frames, poses, scales, fixes, coefs, video };
   }
 
   ready() {
@@ -474,7 +484,8 @@ class Player {
     const j = f - d.first;
     const pose = d.poses.data.subarray(16 * b * j, 16 * b * (j + 1));
     const dt = d.video ? d.video.frames[j] : null;
-    const fix = d.fixes ? d.fixes[j] : null;
+    let fix = d.fixes ? d.fixes[j] : null;
+    if (d.coefs) fix = denseFix(this.basis.fields, d.coefs, j, this.basis.m, fix, this.basis.ids);
     this.renderer.uploadFrame(pose, dt, d.scales.subarray(3 * j, 3 * j + 3), fix);
   }
 

@@ -17,7 +17,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from skingim.codec.packing import byte_planes, pack, unpack, unzigzag, zigzag
+from skingim.codec.packing import LZMA_PRESET, byte_planes, pack, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
 __all__ = ["FIX_STEP", "encode_corrections", "Corrections"]
@@ -25,9 +25,9 @@ __all__ = ["FIX_STEP", "encode_corrections", "Corrections"]
 FIX_STEP = 1.1  # correction step / threshold: sqrt(3) / 2 * 1.1 = 0.95 of the threshold remains at most
 
 
-def encode_corrections(per_frame: list, k: int, bound: int | None = None) -> bytes:
+def encode_corrections(per_frame: list, k: int, bound: int | None = None, preset: int = LZMA_PRESET) -> bytes:
     """Per-frame corrections [(ids (p,) ascending, values (p,3) int)] -> bytes. With `bound` (the id
-    range) values use "previous-frame" prediction."""
+    range) values use "previous-frame" prediction; `preset` is the lzma preset."""
     counts = np.array([len(i) for i, _ in per_frame] + [0] * (k - len(per_frame)), dtype=np.int64)
     ids = np.concatenate([np.diff(i, prepend=0) for i, _ in per_frame] + [np.zeros(0, np.int64)])
     res = []
@@ -47,7 +47,7 @@ def encode_corrections(per_frame: list, k: int, bound: int | None = None) -> byt
             res.append(v)
     vals = np.concatenate(res + [np.zeros((0, 3), np.int64)])
     body = np.concatenate([counts, ids, vals.T.ravel()])
-    return pack(byte_planes(zigzag(body)[None, :]))
+    return pack(byte_planes(zigzag(body)[None, :]), preset)
 
 
 class Corrections:

@@ -17,8 +17,10 @@ position whatever the lossy video does to it.
 
 Rest domain "vertices" (the default with connectivity "original"): the rest package is the input's
 rest mesh (``mesh``, Draco), its vertex weights (``weights``) and, with ORCS, centers (``centers``,
-or recomputed); the same skinner runs on the n input vertices and the corrections are added:
-v_kj = skin_j(pose_k) [+ c_kj]. There is no video, no DT scales and no vertex map.
+or recomputed); the same skinner runs on the n input vertices, the residual basis (``basis``, with
+each segment's coefficients ``coefs``, `skingim.codec.basis`) and the corrections are added:
+v_kj = skin_j(pose_k) [+ sum_i a_ki w_i B_ij] [+ c_kj]. There is no video, no DT scales and no
+vertex map.
 
 The stream is read segment by segment (`segment`): each segment's poses, scales and corrections
 are decoded when its first frame is asked for and only the current segment is kept, and its video
@@ -38,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skingim.codec.basis import basis_fields, decode_basis, decode_coefs
 from skingim.codec.corrections import Corrections
 from skingim.codec.faces import decode_faces
 from skingim.codec.manifest import Manifest, segment_member
@@ -120,6 +123,10 @@ class Decoder:
                 from skingim.skinning.orcs import orcs_centers
 
                 C = orcs_centers(X, self.faces, (idx, w))
+        self.basis = None  # (m, 3n) fields of the residual basis
+        if m.basis is not None:
+            B = decode_basis(self.reader.read(m.basis.member), m.basis.components, n, order)
+            self.basis = basis_fields(B, m.basis.scales)
         self.gim = self.lin = self.map = None
         self.rest_vertices = X
         self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
@@ -217,12 +224,14 @@ class Decoder:
     def _segment_frames(self, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
         """Frames start..stop-1 of segment i: its video is decoded from its key frame on."""
         sd = self.segment(i)
-        if self.header.rest_domain == "vertices":  # no video: skinning plus corrections
+        if self.header.rest_domain == "vertices":  # no video: skinning, residual basis, corrections
             fixes = sd.fixes.frames() if sd.fixes is not None else None
             for f in range(sd.first, stop):
                 fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
                 if f >= start:
                     Y = sd.skinned(self.skinner, f - sd.first)
+                    if sd.coefs is not None and dt:
+                        Y += (sd.coefs[f - sd.first].astype(np.float64) @ self.basis).reshape(-1, 3)
                     if fix is not None and dt:
                         Y[fix[0]] += fix[1]
                     yield Y
@@ -292,6 +301,10 @@ class _SegmentData:
         self.scales = None
         if "dt_scales" in m.segment_members():
             self.scales = decode_scales(reader.read(segment_member(i, "dt_scales")), seg.frames)
+        self.coefs = None  # (f, m) residual basis coefficients
+        if m.basis is not None:
+            self.coefs = decode_coefs(reader.read(segment_member(i, m.basis.coefs)), seg.frames,
+                                      m.basis.components)
         self.fixes = None
         if m.corrections is not None:
             fx = m.corrections

@@ -27,9 +27,10 @@ from skingim.animation import Animation
 from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video, segment_member
 from skingim.codec.scales import encode_scales
 from skingim.codec.settings import EncodeSettings
+from skingim.codec.stages.basis import train_basis
 from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
 from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
-from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, stream_stage
+from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, segment_bounds, stream_stage
 from skingim.container import ContainerReader, ContainerWriter
 from skingim.errors import SkingimError
 from skingim.io.frames import frame_blocks
@@ -65,11 +66,23 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     box = quantization_box(anim, s)
     sk = skeleton_stage(anim, s, report, decompose_params)
     rest = rest_stage(anim, s, box, sk, report)
-    seconds_static = time.perf_counter() - t0
     fps = _fps(anim)
-    blocks = frame_blocks(anim.P, s.segment_frames(fps, anim.n_frames))
-    st = stream_stage(blocks, s, box, sk, rest, anim.rest_pose, fps, report, total=anim.n_frames)
+    per = s.segment_frames(fps, anim.n_frames)
+    basis, cache = _basis(anim, s, box, sk, rest, segment_bounds(anim.n_frames, per), anim.n_frames, report)
+    seconds_static = time.perf_counter() - t0
+    blocks = frame_blocks(anim.P, per)
+    st = stream_stage(blocks, s, box, sk, rest, anim.rest_pose, fps, report, total=anim.n_frames,
+                      basis=basis, pose_cache=cache)
     return _finish(Path(out_path), anim, s, box, sk, rest, st, seconds_static)
+
+
+def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage, bounds: list,
+           k_total: int, report):
+    """The residual basis of the rest domain "vertices" with corrections (None otherwise) and the
+    coded poses of its training segments."""
+    if rest.domain != "vertices" or box.tau is None or s.basis == "off":
+        return None, {}
+    return train_basis(anim.P, bounds, s, box, sk, rest, anim.rest_pose, k_total, report)
 
 
 def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = None, progress=None, *,
@@ -125,10 +138,13 @@ def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = Non
     box = quantization_box(head, s)
     sk = skeleton_stage(head, s, report, decompose_params, open_ended=True)
     rest_st = rest_stage(head, s, box, sk, report)
-    seconds_static = time.perf_counter() - t0
     per = s.segment_frames(head.fps, 1 << 62)
+    # the basis from the first frames (the length is not known: their bytes are not scaled)
+    basis, cache = _basis(head, s, box, sk, rest_st, segment_bounds(head.n_frames, per), head.n_frames,
+                          report)
+    seconds_static = time.perf_counter() - t0
     st = stream_stage(_stream_blocks(head.P, it, per, head.n_vertices), s, box, sk, rest_st, head.rest_pose,
-                      head.fps, report)
+                      head.fps, report, basis=basis, pose_cache=cache)
     return _finish(Path(out_path), head, s, box, sk, rest_st, st, seconds_static)
 
 
@@ -184,6 +200,7 @@ def _finish(out_path: Path, anim: Animation, s: EncodeSettings, box, sk: Skeleto
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
     if st.search is not None:
         summary["quality_search"] = st.search
+    summary["basis_components"] = 0 if st.basis is None else st.basis.info.components
     return summary
 
 
@@ -192,11 +209,15 @@ def _write(out_path, manifest: Manifest, rest: RestStage, st: StreamStage) -> No
     with ContainerWriter(out_path, manifest.to_json()) as cw:
         for name, data in rest.members.items():
             cw.add(name, data)
+        if st.basis is not None:
+            cw.add("basis", st.basis.member)
         for i, seg in enumerate(st.segments):
             cw.begin_segment(seg.first, seg.frames)
             members = {"header": segment_header(seg), "poses": seg.pose_bytes}
             if seg.video is not None:
                 members.update(dt_video=seg.video, dt_scales=encode_scales(seg.scales))
+            if seg.coefs is not None:
+                members["coefs"] = seg.coefs
             if seg.fix_bytes is not None:
                 members["dt_fix"] = seg.fix_bytes
             for name in manifest.segment_members():
@@ -221,14 +242,18 @@ def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: 
         centers=s.centers if sk.skinning == "orcs" else None, poses={"member": "poses", **st.pose_header},
         source={"name": anim.name, "vertices": anim.n_vertices, "faces": anim.n_faces, "frames": k,
                 "fps": fps, "diag": box.diag},
-        members=list(rest.members), segment_frames=st.segments[0].frames, segment_count=len(st.segments),
+        members=list(rest.members) + (["basis"] if st.basis is not None else []),
+        segment_frames=st.segments[0].frames, segment_count=len(st.segments),
         corrections=None if st.fix_info is None else Corrections(**st.fix_info))
     if rest.domain == "vertices":  # no geometry image, no DT video (see `skingim.codec.manifest`)
+        meta = {"tool": "skingim", "skeleton_source": sk.source}
+        if st.basis is not None:  # the estimated bytes of each component count tried
+            meta["basis_search"] = st.basis.estimate
         return Manifest(
             gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
             map_bits=0, video=Video("", "", None, (0, 0), k, fps), dt=False, connectivity="original",
-            original=Original(**rest.original), metadata={"tool": "skingim", "skeleton_source": sk.source},
-            rest_domain="vertices", **common)
+            original=Original(**rest.original), metadata=meta,
+            rest_domain="vertices", basis=None if st.basis is None else st.basis.info, **common)
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
         position_bits=s.gim_position_bits(), strip_triangles=int(len(gi.strip)),

@@ -21,13 +21,16 @@ Rest domain "vertices" (connectivity "original" only): no ``gim``, ``rest`` and 
 sections, ``video`` holds ``frames`` and ``fps`` only (``member`` null: no DT video, ``dt`` false),
 no DT scales; ``original`` holds ``mesh`` "draco", ``position_bits``, ``weight_bits`` and
 ``influences``; the rest members are ``mesh``, ``weights`` [, ``centers``] and every segment holds
-``header``, ``poses`` [, ``dt_fix``].
+``header``, ``poses`` [, ``coefs``] [, ``dt_fix``]. With a residual basis (`skingim.codec.basis`)
+``stream.basis`` holds its ``member`` ("basis", a rest member), ``coefs`` (the segment member),
+``components`` and the float ``scales``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from skingim.codec.basis import BasisInfo
 from skingim.errors import FormatError
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Manifest", "Skeleton", "Video", "Corrections", "Original",
@@ -149,6 +152,7 @@ class Manifest:
     original: Original | None = None
     metadata: dict = field(default_factory=dict)
     rest_domain: str = "gim"
+    basis: BasisInfo | None = None  # rest domain "vertices": the residual basis (`skingim.codec.basis`)
 
     def texture_bits(self) -> list[tuple[str, int, str]]:
         out = [("mcgim", self.position_bits, "pred-lzma"), ("ism", self.map_bits, "planes-lzma"),
@@ -159,7 +163,9 @@ class Manifest:
         """The members every segment holds, in container order (rest domain "vertices": no DT video
         and no scales)."""
         video = [] if self.rest_domain == "vertices" else list(SEGMENT_MEMBERS[2:4])
-        return list(SEGMENT_MEMBERS[:2]) + video + (["dt_fix"] if self.corrections is not None else [])
+        coefs = [self.basis.coefs] if self.basis is not None else []
+        fix = ["dt_fix"] if self.corrections is not None else []
+        return list(SEGMENT_MEMBERS[:2]) + coefs + video + fix
 
     def to_json(self) -> dict:
         if self.rest_domain == "vertices":
@@ -195,6 +201,8 @@ class Manifest:
         stream = {"poses": self.poses}
         if self.corrections is not None:
             stream["dt_fix"] = self.corrections.to_json()
+        if self.basis is not None:
+            stream["basis"] = self.basis.to_json()
         return {
             "format": FORMAT, "format_version": FORMAT_VERSION, "rest_domain": "vertices",
             "model": {"offset": self.offset, "size": self.size},
@@ -322,6 +330,10 @@ class Manifest:
             raise FormatError(f"manifest segments ({seg_count} of {seg_frames} frames) do not cover the "
                               f"{k} frames")
         sk = _get(m, "skinning")
+        b = _get(m, "stream", "basis", default=None)
+        basis = None if b is None else BasisInfo.from_json(b)
+        if basis is not None and basis.member not in members:
+            raise FormatError("manifest declares a residual basis but no basis member")
         return cls(
             gim={}, position_bits=original.position_bits, strip_triangles=0, excluded_cells=0,
             offset=_get(m, "model", "offset"), size=_get(m, "model", "size"),
@@ -333,4 +345,4 @@ class Manifest:
             poses=dict(_get(m, "stream", "poses")), dt=False, connectivity="original",
             source=dict(m.get("source", {})), members=members, segment_frames=seg_frames,
             segment_count=seg_count, corrections=corr, original=original,
-            metadata=dict(m.get("metadata") or {}), rest_domain="vertices")
+            metadata=dict(m.get("metadata") or {}), rest_domain="vertices", basis=basis)

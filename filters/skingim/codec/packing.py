@@ -14,14 +14,14 @@ import numpy as np
 
 from skingim.errors import FormatError
 
-__all__ = ["pack", "unpack", "zigzag", "unzigzag", "byte_planes", "from_byte_planes"]
+__all__ = ["LZMA_PRESET", "pack", "unpack", "zigzag", "unzigzag", "byte_planes", "from_byte_planes"]
 
 LZMA_PRESET = 9 | lzma.PRESET_EXTREME
 
 
-def pack(data: bytes) -> bytes:
-    """lzma (xz container, preset 9 extreme) of `data`."""
-    return lzma.compress(data, preset=LZMA_PRESET)
+def pack(data: bytes, preset: int = LZMA_PRESET) -> bytes:
+    """lzma (xz container, preset 9 extreme unless told) of `data`."""
+    return lzma.compress(data, preset=preset)
 
 
 def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:

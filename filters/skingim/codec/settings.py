@@ -166,6 +166,16 @@ class EncodeSettings:
         "image, skinning maps and vertex map); auto: vertices with connectivity original unless the "
         "DT video is asked for (dt on), else gim",
         "enum", choices=("auto", "vertices", "gim"))
+    basis: str = _opt(
+        "auto", "Residual basis",
+        "rest domain vertices with corrections: principal components of the skinning residual sent "
+        "once, a few coefficients per frame; auto: the component count that makes the file smallest "
+        "(none when that is smallest); off: corrections only", "enum", choices=("auto", "off"),
+        advanced=True)
+    basis_components: int | None = _opt(
+        None, "Basis components",
+        "components of the residual basis when it is on (at most one fewer than the frames it is "
+        "fitted on); 0: chosen by size", "int", 1, 256, off=0, advanced=True)
     position_bits: int | None = _opt(
         None, "Position bits",
         "bits of the rest positions in the container; 0: automatic (12 in the geometry image; on the "

@@ -56,6 +56,7 @@ def member_cases() -> dict:
     """name -> (encode() -> bytes, decode(bytes) -> value, expected value) of every member pair."""
     import numpy as np
     from skingim.codec import (
+        basis,
         corrections,
         faces,
         maps,
@@ -130,6 +131,10 @@ def member_cases() -> dict:
               [0.6, 0.4, 0, 0]]
     Qc = np.array([[0, 65535, 7], [300, 65000, 7], [299, 1, 8], [65535, 0, 0]], dtype=np.uint16)
     corder = np.array([3, 1, 0, 2])
+    # the residual basis: 2 fields of 4 vertices (signed, beyond one byte), 3 frames of coefficients
+    Bf = np.array([[[3, -1, 0], [700, 2, -5], [-300, 0, 1], [1, 1, 1]],
+                   [[0, 0, 0], [-2, 40000, 3], [5, -6, 7], [-70000, 8, 0]]])
+    Cf = np.array([[4, -9], [5, -9], [-120, 300]])
 
     def mesh_out(data):
         X, Fo, order_ = rest_mesh.decode_rest_mesh(data, 6, 8)
@@ -148,6 +153,10 @@ def member_cases() -> dict:
         "vertex_centers": (lambda: vertex_centers.encode_vertex_centers(Qc, corder),
                            lambda d: vertex_centers.decode_vertex_centers(d, 4, corder).tolist(),
                            Qc.tolist()),
+        "basis": (lambda: basis.encode_basis(Bf, corder),
+                  lambda d: basis.decode_basis(d, 2, 4, corder).tolist(), Bf.tolist()),
+        "coefs": (lambda: basis.encode_coefs(Cf), lambda d: basis.decode_coefs(d, 3, 2).tolist(),
+                  Cf.tolist()),
         "mask": (lambda: mask.encode_mask(valid), lambda d: mask.decode_mask(d, 5, 7).tolist(),
                  valid.tolist()),
         "seam": (lambda: seam.encode_seam(strip, excluded),

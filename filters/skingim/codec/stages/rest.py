@@ -86,6 +86,7 @@ class RestStage:
     Mv: object | None  # (n, nv) decoded vertex map (connectivity "original", rest domain "gim")
     original: dict | None  # the manifest's "original" section
     domain: str = "gim"  # the rest domain: "gim" or "vertices"
+    order: np.ndarray | None = None  # rest domain "vertices": the mesh member's traversal order
 
 
 def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
@@ -199,7 +200,7 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     original = {"vertices": n, "faces": int(len(F)), "mesh": "draco", "position_bits": q,
                 "weight_bits": wb, "influences": K}
     report(4, 4, "static done")
-    return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices")
+    return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices", order)
 
 
 def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:

@@ -1,8 +1,9 @@
 """Stage 3: the stream - poses, the differential-texture (DT) video and the corrections.
 
 Rest domain "vertices": there is no DT video; per frame the input's vertices are skinned with the
-decoded rest mesh, weights and poses, and the vertices missing their target by more than tau are
-corrected (closed loop).
+decoded rest mesh, weights and poses, the residual basis (`skingim.codec.stages.basis`, when one was
+fitted) adds its fields times the frame's quantized coefficients, and the vertices still missing
+their target by more than tau are corrected (closed loop).
 
 Rest domain "gim", per frame f:
 
@@ -42,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skingim.codec.basis import encode_coefs
 from skingim.codec.corrections import FIX_STEP, encode_corrections
 from skingim.codec.poses import decode_poses, encode_poses
 from skingim.codec.settings import EncodeSettings
@@ -49,7 +51,8 @@ from skingim.codec.stages.rest import Box, RestStage
 from skingim.errors import SkingimError
 from skingim.video import CODECS, decode_video, encode_video, fill_invalid
 
-__all__ = ["StreamSegment", "StreamStage", "segment_bounds", "stream_stage"]
+__all__ = ["SegmentResiduals", "StreamSegment", "StreamStage", "coded_poses", "segment_bounds",
+           "stream_stage"]
 
 SEARCH_POINTS = (0.3, 0.5, 0.7, 0.85, 1.0)  # target error: qualities tried, fractions of the codec's range
 COMMON_POSE_KEYS = ("mode", "bits", "bones", "centers")  # pose header fields the same in every segment
@@ -90,6 +93,7 @@ class StreamSegment:
     spool: _Spool
     video_span: tuple[int, int] | None
     fix_span: tuple[int, int] | None
+    coefs: bytes | None = None  # the residual basis coefficients (rest domain "vertices")
 
     @property
     def video(self) -> bytes | None:
@@ -110,6 +114,7 @@ class StreamStage:
     search: dict | None  # bytes of every candidate of the quality search
     seconds: float
     frames: int  # frames coded
+    basis: object | None = None  # the ResidualBasis the frames were coded with
 
     def close(self) -> None:
         """Drop the temporary file of the coded members (after they are written)."""
@@ -117,7 +122,7 @@ class StreamStage:
             self.segments[0].spool.close()
 
 
-class _Segment:
+class SegmentResiduals:
     """Targets, skinned texels and residuals of one segment's frames, over its decoded poses."""
 
     def __init__(self, P: np.ndarray, rest: RestStage, Rd, Td, qd):
@@ -154,7 +159,7 @@ def segment_bounds(k: int, per: int) -> list[tuple[int, int]]:
     return [(a, min(a + per, k)) for a in range(0, k, per)]
 
 
-def _scales(seg: _Segment, s: EncodeSettings, box: Box, use_dt: bool) -> np.ndarray:
+def _scales(seg: SegmentResiduals, s: EncodeSettings, box: Box, use_dt: bool) -> np.ndarray:
     """(f,3) float32 per-frame DT scales of a segment (a tiny constant without the DT video)."""
     eps = 1e-6 * box.diag + 1e-30
     k = len(seg.P)
@@ -171,7 +176,7 @@ def _scales(seg: _Segment, s: EncodeSettings, box: Box, use_dt: bool) -> np.ndar
     return out
 
 
-def _dt_images(seg: _Segment, rest: RestStage, scales: np.ndarray, use_dt: bool):
+def _dt_images(seg: SegmentResiduals, rest: RestStage, scales: np.ndarray, use_dt: bool):
     """The segment's DT video frames (H,W,3) in [0,1]."""
     gi, lin = rest.gi, rest.lin
     H, W = gi.height, gi.width
@@ -185,7 +190,8 @@ def _dt_images(seg: _Segment, rest: RestStage, scales: np.ndarray, use_dt: bool)
         yield fill_invalid(img.reshape(H, W, 3), gi.valid)
 
 
-def _corrections(seg: _Segment, rest: RestStage, s: EncodeSettings, box: Box, scales, video: bytes) -> bytes:
+def _corrections(seg: SegmentResiduals, rest: RestStage, s: EncodeSettings, box: Box, scales,
+                 video: bytes) -> bytes:
     """Closed-loop corrections of a segment: decode its video as the decoder will and correct the
     texels (the output vertices with connectivity "original") whose error exceeds tau."""
     k = len(seg.P)
@@ -206,16 +212,34 @@ def _corrections(seg: _Segment, rest: RestStage, s: EncodeSettings, box: Box, sc
     return encode_corrections(out, k, bound)
 
 
-def _vertex_corrections(seg: _Segment, box: Box) -> bytes:
-    """Rest domain "vertices" (no DT video): closed-loop corrections of the segment's frames, the
-    output vertices whose skinned position misses the input by more than tau."""
+def _vertex_stream(seg: SegmentResiduals, box: Box, basis) -> tuple[bytes | None, bytes | None]:
+    """Rest domain "vertices" (no DT video): the segment's basis coefficients (with a residual
+    basis) and closed-loop corrections, the output vertices whose skinned position plus basis
+    offset misses the input by more than tau."""
+    k = len(seg.P)
+    coefs, offsets = None, None
+    if basis is not None:
+        C, offsets = basis.coefficients(np.stack([seg.residual(i) for i in range(k)]))
+        coefs = encode_coefs(C)
+    if box.tau is None:
+        return coefs, None
     step = box.tau * FIX_STEP
     out = []
-    for i in range(len(seg.P)):
-        err = seg.residual(i)
+    for i in range(k):
+        err = seg.residual(i) if offsets is None else seg.residual(i) - offsets[i]
         ids = np.flatnonzero(np.linalg.norm(err, axis=1) > box.tau)
         out.append((ids, np.rint(err[ids] / step).astype(np.int64)))
-    return encode_corrections(out, len(seg.P), seg.P.shape[1])
+    return coefs, encode_corrections(out, k, seg.P.shape[1])
+
+
+def coded_poses(sk, a: int, P: np.ndarray, bits: int, centers: np.ndarray, cache: dict | None = None):
+    """(pose bytes, header, (R, T, q) decoded) of the segment starting at frame a: fitted and coded
+    (or taken from `cache`, filled by the basis training)."""
+    if cache is not None and a in cache:
+        return cache.pop(a)
+    R, T = sk.poses(a, P)
+    pose_bytes, header = encode_poses(R, T, bits=bits, centers=centers)
+    return pose_bytes, header, decode_poses(pose_bytes, header)
 
 
 def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
@@ -232,7 +256,8 @@ def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
 
 
 def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np.ndarray, fps: float,
-                 report, total: int | None = None) -> StreamStage:
+                 report, total: int | None = None, basis=None,
+                 pose_cache: dict | None = None) -> StreamStage:
     """Encode the stream, segment by segment.
 
     Parameters
@@ -242,6 +267,8 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
     V : (n,3) the rest pose (the bone centers, origins of the pose translations, are over it)
     fps : playback rate of the video
     total : frame count when known (progress only)
+    basis : ResidualBasis (rest domain "vertices") or None
+    pose_cache : {first frame: `coded_poses` result} of segments already fitted (the basis training)
     """
     t0 = time.perf_counter()
     vertices = rest.domain == "vertices"  # skinning plus corrections, no video
@@ -256,15 +283,15 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
         for a, P in frames:
             if a != k:
                 raise ValueError(f"segment starts at frame {a}, expected {k}")
-            R, T = sk.poses(a, P)
-            pose_bytes, header = encode_poses(R, T, bits=pose_bits, centers=bone_c)
-            seg = _Segment(P, rest, *decode_poses(pose_bytes, header))
+            pose_bytes, header, decoded = coded_poses(sk, a, P, pose_bits, bone_c, pose_cache)
+            seg = SegmentResiduals(P, rest, *decoded)
             seg_scales = {}  # use_dt -> the segment's DT scales (the same for every quality)
             for use_dt, q in cands:
                 sp = spools[(use_dt, q)]
+                coefs = None
                 if vertices:
                     scales, video = None, None
-                    fix = _vertex_corrections(seg, box) if box.tau is not None else None
+                    coefs, fix = _vertex_stream(seg, box, basis)
                 else:
                     if use_dt not in seg_scales:
                         seg_scales[use_dt] = _scales(seg, s, box, use_dt)
@@ -275,7 +302,7 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
                     fix = _corrections(seg, rest, s, box, scales, video) if box.tau is not None else None
                 segs[(use_dt, q)].append(StreamSegment(
                     a, len(P), pose_bytes, header, scales, sp, None if video is None else sp.put(video),
-                    None if fix is None else sp.put(fix)))
+                    None if fix is None else sp.put(fix), coefs))
                 nbytes[(use_dt, q)] += len(video or b"") + len(fix or b"")
             k += len(P)
             report(k, max(k, total or 0), "DT frames")
@@ -299,4 +326,4 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
         "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
         "domain": "vertex" if rest.Mv is not None or vertices else "texel", "prediction": "previous-frame"}
     return StreamStage(segs[best], common, fix_info, quality, bool(use_dt), search,
-                       time.perf_counter() - t0, k)
+                       time.perf_counter() - t0, k, basis)

@@ -36,7 +36,7 @@ TRAIN_VERTEX_FRAMES = 1_200_000  # vertex-frames of residual the basis is fitted
 COMPONENTS = (4, 8, 16, 24, 32, 48, 64)  # candidate component counts, tried in turn
 BASIS_SHARE = 0.6  # basis precision, share of tau (see the module docstring)
 COEF_SHARE = 0.5
-ESTIMATE_PRESET = 6  # lzma preset of the cost estimates (the members are then coded at preset 9e)
+ESTIMATE_PRESET = 1  # lzma preset of the cost estimates (the members are then coded at preset 9e)
 
 
 @dataclass

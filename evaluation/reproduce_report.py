@@ -73,6 +73,7 @@ def _ours_row(ds, params, res, anim) -> dict:
             "ratio_vs_ply": compression_ratio(ply * k, s["bytes_total"]),
             "ratio_rest_vs_ply": s["ratio_rest_vs_ply"], "ratio_stream_vs_ply": s["ratio_stream_vs_ply"],
             "stream_kBps": s["stream_kBps"], "bytes_dt": res["bytes_dt"],
+            "basis_components": s.get("basis_components", 0),
             "seconds": res.get("seconds"), "target_error": params.get("target_error"),
             "vertex_max_pct": res.get("vertex_max_pct"), "vertex_mean_pct": res.get("vertex_mean_pct"),
             "kg": res.get("kg"), **hd}

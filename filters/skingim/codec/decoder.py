@@ -107,8 +107,9 @@ class Decoder:
         on the input's vertices and there is no vertex map."""
         o = m.original
         n, b = o.vertices, m.skeleton.bones
-        X, self.faces, order = decode_rest_mesh(self.reader.read("mesh"), n, o.faces)
-        idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order)
+        X, self.faces, order = decode_rest_mesh(self.reader.read("mesh"), n, o.faces, o.mesh)
+        idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order,
+                                       o.weights)
         C = None
         if m.skinning == "orcs":
             if m.centers == "texture":

@@ -19,9 +19,10 @@ segment (the last may hold fewer), ``count``, the ``members`` of every segment (
 
 Rest domain "vertices" (connectivity "original" only): no ``gim``, ``rest`` and ``textures``
 sections, ``video`` holds ``frames`` and ``fps`` only (``member`` null: no DT video, ``dt`` false),
-no DT scales; ``original`` holds ``mesh`` "draco", ``position_bits``, ``weight_bits`` and
-``influences``; the rest members are ``mesh``, ``weights`` [, ``centers``] and every segment holds
-``header``, ``poses`` [, ``dt_fix``].
+no DT scales; ``original`` holds ``mesh`` ("draco" or "draco-order", `skingim.codec.rest_mesh`),
+``position_bits``, ``weight_bits``, ``influences`` and ``weights`` (absent or "previous-vertex",
+`skingim.codec.vertex_weights`); the rest members are ``mesh``, ``weights`` [, ``centers``] and
+every segment holds ``header``, ``poses`` [, ``dt_fix``].
 """
 
 from __future__ import annotations
@@ -115,12 +116,13 @@ class Original:
     position_bits: int | None = None
     weight_bits: int | None = None
     influences: int | None = None
+    weights: str | None = None  # the weights member's layout: None (the first) or "previous-vertex"
 
     def to_json(self) -> dict:
         if self.mesh is not None:
             return {"vertices": self.vertices, "faces": self.faces, "mesh": self.mesh,
                     "position_bits": self.position_bits, "weight_bits": self.weight_bits,
-                    "influences": self.influences}
+                    "influences": self.influences, **({"weights": self.weights} if self.weights else {})}
         return {"vertices": self.vertices, "faces": self.faces, "face_encoding": self.face_encoding,
                 "map_encoding": self.map_encoding, "pinned": self.pinned}
 
@@ -306,10 +308,13 @@ class Manifest:
             if corr.prediction not in ("none", "previous-frame"):
                 raise FormatError(f"unknown correction prediction {corr.prediction!r}")
         o = _get(m, "original")
-        if o.get("mesh") != "draco":
+        if o.get("mesh") not in ("draco", "draco-order"):
             raise FormatError(f"unknown rest mesh encoding {o.get('mesh')!r}")
+        if o.get("weights") not in (None, "previous-vertex"):
+            raise FormatError(f"unknown weights layout {o.get('weights')!r}")
         original = Original(_typed(_get(o, "vertices"), int, "original.vertices"),
-                            _typed(_get(o, "faces"), int, "original.faces"), mesh="draco",
+                            _typed(_get(o, "faces"), int, "original.faces"), mesh=o["mesh"],
+                            weights=o.get("weights"),
                             position_bits=_typed(_get(o, "position_bits"), int, "original.position_bits"),
                             weight_bits=_typed(_get(o, "weight_bits"), int, "original.weight_bits"),
                             influences=_typed(_get(o, "influences"), int, "original.influences"))

@@ -14,7 +14,7 @@ import numpy as np
 
 from skingim.errors import FormatError
 
-__all__ = ["pack", "unpack", "zigzag", "unzigzag", "byte_planes", "from_byte_planes"]
+__all__ = ["pack", "pack_symbols", "unpack", "zigzag", "unzigzag", "byte_planes", "from_byte_planes"]
 
 LZMA_PRESET = 9 | lzma.PRESET_EXTREME
 
@@ -22,6 +22,14 @@ LZMA_PRESET = 9 | lzma.PRESET_EXTREME
 def pack(data: bytes) -> bytes:
     """lzma (xz container, preset 9 extreme) of `data`."""
     return lzma.compress(data, preset=LZMA_PRESET)
+
+
+def pack_symbols(data: bytes) -> bytes:
+    """`pack` with lzma's literal context cut to the previous byte's top bit and no position bits
+    (lc=1, lp=0, pb=0): for streams of small per-vertex symbols, whose bytes predict their
+    neighbours little; `unpack` reads it like any other (the properties are in the stream)."""
+    return lzma.compress(data, format=lzma.FORMAT_XZ, filters=[
+        {"id": lzma.FILTER_LZMA2, "preset": LZMA_PRESET, "lc": 1, "lp": 0, "pb": 0}])
 
 
 def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:

@@ -2,20 +2,34 @@
 one Draco mesh, with the input's vertex numbering.
 
 Draco's Edgebreaker codes the connectivity and predicts the positions over it (parallelogram
-prediction), but it renumbers the vertices. Each vertex therefore carries its input index as a
-generic uint32 attribute (unique id 0); the decoder reads it back and renumbers. The positions are
-quantized to ``position_bits`` over the manifest's quantization box: origin ``lo`` and range
-``max(size)`` are passed to Draco explicitly, so a decoder (this one or the player's) never depends
-on a box Draco would compute itself. The quantization error of a coordinate is at most
-range / (2 (2^q - 1)), so a position moves by at most sqrt(3) / 2 of that step.
+prediction), but it renumbers the vertices, so the member also carries the input index of every
+Draco vertex. The positions are quantized to ``position_bits`` over the manifest's quantization
+box: origin ``lo`` and range ``max(size)`` are passed to Draco explicitly, so a decoder (this one or
+the player's) never depends on a box Draco would compute itself. The quantization error of a
+coordinate is at most range / (2 (2^q - 1)), so a position moves by at most sqrt(3) / 2 of that step.
 
-The Draco vertex order is the "traversal order" of the ``weights`` and ``centers`` members:
-neighbours in it are mostly neighbours on the surface.
+Two layouts (manifest ``original.mesh``):
 
-Decoding: P, Fd, idx = Draco decode; idx must be a permutation of 0..n-1 and Fd hold m faces;
-rest[idx] = P and faces = idx[Fd] (winding kept; returned in canonical order).
-A mesh Draco does not keep as it is (vertices it splits or drops, degenerate faces) cannot be
-coded this way: `encode_rest_mesh` raises a ValueError and the encoder keeps the geometry image.
+- "draco": the Draco mesh alone, each vertex carrying its input index as a generic uint32
+  attribute (unique id 0) that Draco codes itself;
+- "draco-order": a 4-byte little-endian length, the Draco mesh, then the input indices in Draco's
+  vertex order as LEB128 varints of the zigzag differences order[j] - order[j - 1] (order[-1] = 0),
+  lzma'd (`skingim.codec.packing.pack_symbols`). The Draco mesh carries a one-byte generic attribute
+  (unique id 0) that is 0 except on vertices at the exact position of an earlier one (their rank
+  there): Draco's vertex order is the same with any generic attribute whose values keep all
+  vertices apart, and the encoder checks that it is. The varints measured smaller than Draco's
+  coding of the index attribute, than fixed two-byte planes and than predicting an index from a
+  mesh neighbour's (the inputs' vertex orders are not grid-like).
+
+The encoder writes "draco-order" and falls back to "draco" when the second Draco encode does not
+keep the first one's vertex order. The Draco vertex order is the "traversal order" of the
+``weights`` and ``centers`` members: neighbours in it are mostly neighbours on the surface.
+
+Decoding: P, Fd = Draco decode, order from the attribute or the varints; order must be a
+permutation of 0..n-1 and Fd hold m faces; rest[order] = P and faces = order[Fd] (winding kept;
+returned in canonical order). A mesh Draco does not keep as it is (vertices it splits or drops,
+degenerate faces) cannot be coded this way: `encode_rest_mesh` raises a ValueError and the encoder
+keeps the geometry image.
 """
 
 from __future__ import annotations
@@ -23,16 +37,68 @@ from __future__ import annotations
 import numpy as np
 
 from skingim.codec.faces import canonical_faces
+from skingim.codec.packing import pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["encode_rest_mesh", "decode_rest_mesh", "MESH_COMPRESSION_LEVEL"]
+__all__ = ["encode_rest_mesh", "decode_rest_mesh", "MESH_COMPRESSION_LEVEL", "MESH_LAYOUTS", "DRACO_ORDER",
+           "varints", "from_varints"]
 
 MESH_COMPRESSION_LEVEL = 10
 INDEX_ATTRIBUTE = 0  # the generic attribute's unique id
+DRACO_INDEX = "draco"
+DRACO_ORDER = "draco-order"
+MESH_LAYOUTS = (DRACO_INDEX, DRACO_ORDER)
+VARINT_BYTES = 5  # a zigzag difference of two 32-bit indices needs at most 5 LEB128 bytes
 
 
-def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo,
-                     size) -> tuple[bytes, np.ndarray, np.ndarray]:
+def varints(z: np.ndarray) -> bytes:
+    """Unsigned integers (< 2^35) -> LEB128 (7 bits a byte, low first, high bit: more follow)."""
+    z = np.asarray(z, dtype=np.uint64)
+    groups = np.stack([(z >> np.uint64(7 * k)) & np.uint64(0x7F) for k in range(VARINT_BYTES)], axis=1)
+    nbytes = 1 + sum((z >> np.uint64(7 * k)) > 0 for k in range(1, VARINT_BYTES)).astype(np.int64)
+    keep = np.arange(VARINT_BYTES) < nbytes[:, None]
+    more = np.arange(VARINT_BYTES) < (nbytes - 1)[:, None]
+    return (groups | (more.astype(np.uint64) << np.uint64(7)))[keep].astype(np.uint8).tobytes()
+
+
+def from_varints(raw: bytes, n: int, what: str) -> np.ndarray:
+    """Inverse of `varints`: exactly n values (uint64); FormatError naming `what` otherwise."""
+    b = np.frombuffer(raw, dtype=np.uint8).astype(np.uint64)
+    end = (b & np.uint64(0x80)) == 0
+    if int(end.sum()) != n or (b.size and not end[-1]):
+        raise FormatError(f"{what} holds {int(end.sum())} whole values, expected {n}")
+    if n == 0:
+        return np.zeros(0, dtype=np.uint64)
+    starts = np.concatenate([[0], np.flatnonzero(end)[:-1] + 1])
+    pos = np.arange(b.size) - np.repeat(starts, np.diff(np.append(starts, b.size)))
+    if pos.max() >= VARINT_BYTES:
+        raise FormatError(f"{what} holds a value longer than {VARINT_BYTES} bytes")
+    return np.add.reduceat((b & np.uint64(0x7F)) << (np.uint64(7) * pos.astype(np.uint64)), starts)
+
+
+def _draco(V, F, bits, lo, size, attribute):
+    import DracoPy
+
+    return bytes(DracoPy.encode(
+        V, F.astype(np.uint32), quantization_bits=int(bits), compression_level=MESH_COMPRESSION_LEVEL,
+        quantization_origin=[float(x) for x in np.asarray(lo, dtype=np.float64)],
+        quantization_range=float(np.max(size)), generic_attributes={INDEX_ATTRIBUTE: attribute}))
+
+
+def _repeat_rank(V: np.ndarray) -> np.ndarray:
+    """(n,1) uint8: 0, or a vertex's rank among the vertices at exactly its position (Draco merges
+    vertices whose attributes are all equal)."""
+    _, inv = np.unique(V, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    s = np.argsort(inv, kind="stable")
+    first = np.searchsorted(inv[s], inv[s], side="left")
+    rank = np.empty(len(V), dtype=np.int64)
+    rank[s] = np.arange(len(V)) - first
+    return np.minimum(rank, 255).astype(np.uint8).reshape(-1, 1)
+
+
+def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
+                     layout: str = DRACO_ORDER) -> tuple[bytes, np.ndarray, np.ndarray, str]:
     """Code the rest mesh.
 
     Parameters
@@ -40,53 +106,82 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo,
     V : (n,3) float rest positions; F : (m,3) int faces
     bits : position quantization bits q (1..30)
     lo : (3,) quantization origin; size : (3,) box size (the range is its largest side)
+    layout : "draco-order" (falls back to "draco" when Draco's vertex order differs) or "draco"
 
     Returns
     -------
-    (bytes, order (n,) int64, rest (n,3) float64): position j of the Draco vertex order holds input
-    vertex order[j]; rest is the decoded (quantized) rest pose, as `decode_rest_mesh` gives it.
+    (bytes, order (n,) int64, rest (n,3) float64, layout): position j of the Draco vertex order
+    holds input vertex order[j]; rest is the decoded (quantized) rest pose, as `decode_rest_mesh`
+    gives it; layout the one written (the manifest's ``original.mesh``).
 
     Raises ValueError when Draco does not keep the mesh's vertices and faces as they are.
     """
-    import DracoPy
-
+    if layout not in MESH_LAYOUTS:
+        raise ValueError(f"unknown rest mesh layout {layout!r}")
     V = np.asarray(V, dtype=np.float32)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     n = len(V)
-    data = bytes(DracoPy.encode(
-        V, F.astype(np.uint32), quantization_bits=int(bits), compression_level=MESH_COMPRESSION_LEVEL,
-        quantization_origin=[float(x) for x in np.asarray(lo, dtype=np.float64)],
-        quantization_range=float(np.max(size)),
-        generic_attributes={INDEX_ATTRIBUTE: np.arange(n, dtype=np.uint32).reshape(-1, 1)}))
+    data = _draco(V, F, bits, lo, size, np.arange(n, dtype=np.uint32).reshape(-1, 1))
     try:
         X, Fd, order = decode_rest_mesh(data, n, len(F))
     except FormatError as exc:
         raise ValueError(f"Draco does not keep this mesh: {exc}") from None
     if not np.array_equal(Fd, canonical_faces(F)):
         raise ValueError("Draco does not keep this mesh's faces (degenerate or repeated faces)")
-    return data, order, X
+    if layout == DRACO_ORDER:
+        mesh = _draco(V, F, bits, lo, size, _repeat_rank(V))
+        new = (len(mesh).to_bytes(4, "little") + mesh
+               + pack_symbols(varints(zigzag(np.diff(order, prepend=0)))))
+        try:
+            X2, Fd2, order2 = decode_rest_mesh(new, n, len(F), DRACO_ORDER)
+            if np.array_equal(X2, X) and np.array_equal(Fd2, Fd) and np.array_equal(order2, order):
+                return new, order, X, DRACO_ORDER
+        except FormatError:
+            pass  # Draco merged or reordered vertices without the index attribute: keep it
+    return data, order, X, DRACO_INDEX
 
 
-def decode_rest_mesh(data: bytes, n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of `encode_rest_mesh` -> (rest (n,3) float64 in input order, faces (m,3) int64
-    canonical, order (n,) int64 the traversal order)."""
+def _draco_arrays(data: bytes, what: str, index: bool = False):
+    """Draco decode -> (points (p,3) float32, faces (f,3) int64, index attribute or None)."""
     import DracoPy
 
     try:
         mesh = DracoPy.decode(bytes(data))
         P = np.asarray(mesh.points, dtype=np.float32).reshape(-1, 3)
         Fd = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
-        att = mesh.get_attribute_by_unique_id(INDEX_ATTRIBUTE)
-        idx = None if att is None else np.asarray(att["data"]).reshape(-1).astype(np.int64)
-    except FormatError:
-        raise
+        idx = None
+        if index:
+            att = mesh.get_attribute_by_unique_id(INDEX_ATTRIBUTE)
+            idx = None if att is None else np.asarray(att["data"]).reshape(-1).astype(np.int64)
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
-        raise FormatError(f"mesh member is corrupt: {exc}") from None
-    if idx is None or len(idx) != len(P):
-        raise FormatError("mesh member lacks the input-index attribute")
+        raise FormatError(f"{what} is corrupt: {exc}") from None
+    return P, Fd, idx
+
+
+def decode_rest_mesh(data: bytes, n: int, m: int,
+                     layout: str = DRACO_INDEX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of `encode_rest_mesh` -> (rest (n,3) float64 in input order, faces (m,3) int64
+    canonical, order (n,) int64 the traversal order); `layout` the manifest's ``original.mesh``."""
+    what = "mesh member"
+    if layout == DRACO_INDEX:
+        P, Fd, idx = _draco_arrays(data, what, index=True)
+        if idx is None or len(idx) != len(P):
+            raise FormatError("mesh member lacks the input-index attribute")
+    elif layout == DRACO_ORDER:
+        data = bytes(data)
+        size = int.from_bytes(data[:4], "little")
+        if len(data) < 4 or size > len(data) - 4:
+            raise FormatError(f"mesh member of {len(data)} bytes is shorter than its Draco mesh")
+        P, Fd, _ = _draco_arrays(data[4: 4 + size], what)
+        idx = None
+    else:
+        raise FormatError(f"unknown rest mesh encoding {layout!r}")
     if len(P) != n or len(Fd) != m:
         raise FormatError(f"mesh member holds {len(P)} vertices and {len(Fd)} faces, the manifest "
                           f"{n} and {m}")
+    if idx is None:
+        raw = unpack(data[4 + size:], "mesh member's vertex order", max_size=VARINT_BYTES * n)
+        idx = np.cumsum(unzigzag(from_varints(raw, n, "mesh member's vertex order")))
     if not np.array_equal(np.sort(idx), np.arange(n)):
         raise FormatError("mesh member's input indices are not a permutation of the vertices")
     if Fd.size and (Fd.min() < 0 or Fd.max() >= n):

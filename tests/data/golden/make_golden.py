@@ -131,20 +131,34 @@ def member_cases() -> dict:
     Qc = np.array([[0, 65535, 7], [300, 65000, 7], [299, 1, 8], [65535, 0, 0]], dtype=np.uint16)
     corder = np.array([3, 1, 0, 2])
 
-    def mesh_out(data):
-        X, Fo, order_ = rest_mesh.decode_rest_mesh(data, 6, 8)
-        return [X.tolist(), Fo.tolist(), sorted(order_.tolist())]
+    def mesh_out(layout):
+        def out(data):
+            X, Fo, order_ = rest_mesh.decode_rest_mesh(data, 6, 8, layout)
+            return [X.tolist(), Fo.tolist(), sorted(order_.tolist())]
+        return out
 
-    def weights_out(data):
-        i, w = vertex_weights.decode_vertex_weights(data, 6, 4, 6, 8, worder)
-        return [i.tolist(), np.round(w, 6).tolist()]
+    def weights_out(layout):
+        def out(data):
+            i, w = vertex_weights.decode_vertex_weights(data, 6, 4, 6, 8, worder, layout)
+            return [i.tolist(), np.round(w, 6).tolist()]
+        return out
+
+    def mesh_in(layout):
+        return lambda: rest_mesh.encode_rest_mesh(octa_v, octa, 8, np.zeros(3), np.full(3, 255.0), layout)[0]
+
+    def weights_in(layout):
+        return lambda: vertex_weights.encode_vertex_weights(
+            *vertex_weights.quantize_vertex_weights(Wd, 4, 8), worder, 6, 8, layout)
+
+    want_mesh = [octa_v.tolist(), faces.canonical_faces(octa).tolist(), list(range(6))]
+    first = vertex_weights.LAYOUTS[None]  # the first weights layout (manifest: no "weights")
 
     return {
-        "rest_mesh": (lambda: rest_mesh.encode_rest_mesh(octa_v, octa, 8, np.zeros(3), np.full(3, 255.0))[0],
-                      mesh_out, [octa_v.tolist(), faces.canonical_faces(octa).tolist(), list(range(6))]),
-        "vertex_weights": (lambda: vertex_weights.encode_vertex_weights(
-            *vertex_weights.quantize_vertex_weights(Wd, 4, 8), worder, 6, 8), weights_out,
-            [want_idx, want_w]),
+        # rest domain "vertices": the current layouts and the first ones (files written before them)
+        "rest_mesh": (mesh_in("draco-order"), mesh_out("draco-order"), want_mesh),
+        "rest_mesh_index": (mesh_in("draco"), mesh_out("draco"), want_mesh),
+        "vertex_weights": (weights_in("previous-vertex"), weights_out("previous-vertex"), [want_idx, want_w]),
+        "vertex_weights_first": (weights_in(first), weights_out(None), [want_idx, want_w]),
         "vertex_centers": (lambda: vertex_centers.encode_vertex_centers(Qc, corder),
                            lambda d: vertex_centers.decode_vertex_centers(d, 4, corder).tolist(),
                            Qc.tolist()),

@@ -42,6 +42,7 @@ from skingim.codec.vertex_centers import decode_vertex_centers, encode_vertex_ce
 from skingim.codec.vertex_map import decode_vertex_map, encode_vertex_map
 from skingim.codec.vertex_weights import (
     MAX_INFLUENCES,
+    PREVIOUS_VERTEX,
     decode_vertex_weights,
     encode_vertex_weights,
     quantize_vertex_weights,
@@ -176,13 +177,13 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     n, b = anim.n_vertices, sk.skel.n_bones
     report(1, 4, "rest mesh")
     q = vertex_position_bits(box, s)
-    mesh, order, X = encode_rest_mesh(V, F, q, box.lo, box.size)  # X: the decoder's rest pose
+    mesh, order, X, layout = encode_rest_mesh(V, F, q, box.lo, box.size)  # X: the decoder's rest pose
     report(2, 4, "vertex weights")
     K = min(MAX_INFLUENCES, b)
     wb = s.resolved_weight_bits()
     Wv = np.asarray(sk.skel.W, dtype=np.float64)
     weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb)
-    idx, w = decode_vertex_weights(weights, n, K, b, wb, order)
+    idx, w = decode_vertex_weights(weights, n, K, b, wb, order, PREVIOUS_VERTEX)
     members = {"mesh": mesh, "weights": weights}
     C = None
     if sk.skinning == "orcs":
@@ -196,8 +197,8 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
         else:
             C = orcs_centers(X, F, (idx, w))
     skinner = TexelSkinner(X, idx, w, b, sk.skinning, C)
-    original = {"vertices": n, "faces": int(len(F)), "mesh": "draco", "position_bits": q,
-                "weight_bits": wb, "influences": K}
+    original = {"vertices": n, "faces": int(len(F)), "mesh": layout, "position_bits": q,
+                "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX}
     report(4, 4, "static done")
     return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices")
 

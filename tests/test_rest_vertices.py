@@ -152,7 +152,8 @@ def test_decoder_refuses_inconsistent_vertex_manifests(twist, tmp_path):
     assert Manifest.from_json(m).to_json() == {k: v for k, v in m.items() if k != "manifest_version"}
     for change, msg in [({"rest_domain": "texels"}, "unknown rest domain"),
                         ({"connectivity": "gim"}, "needs connectivity 'original'"),
-                        ({"original": {**m["original"], "mesh": "ply"}}, "unknown rest mesh encoding")]:
+                        ({"original": {**m["original"], "mesh": "ply"}}, "unknown rest mesh encoding"),
+                        ({"original": {**m["original"], "weights": "next"}}, "unknown weights layout")]:
         with pytest.raises(FormatError, match=msg):
             Manifest.from_json(json.loads(json.dumps({**m, **change})), "x.sgim")
 
@@ -179,3 +180,193 @@ def test_auto_falls_back_to_the_geometry_image(datasets, tmp_path):
     assert not (tmp_path / "v.sgim").exists()
     s = encode_animation(anim, tmp_path / "a.sgim", **kw)
     assert s["rest_domain"] == "gim" and s["connectivity"] == "original"
+
+
+# ---- member layouts: "previous-vertex" weights and "draco-order" mesh against the first layouts
+
+def _golden_rest(name):
+    """(order, idx, q, bones, bits, K, manifest) of a golden vertex-domain file."""
+    from skingim.codec.rest_mesh import decode_rest_mesh
+    from skingim.codec.vertex_weights import decode_vertex_weights
+
+    path = GOLDEN / f"{name}.sgim"
+    with ContainerReader(path) as r:
+        m = r.manifest
+        o = m["original"]
+        _, _, order = decode_rest_mesh(r.read("mesh"), o["vertices"], o["faces"], o["mesh"])
+        b, bits, K = m["skeleton"]["bones"], o["weight_bits"], o["influences"]
+        idx, w = decode_vertex_weights(r.read("weights"), o["vertices"], K, b, bits, order, o.get("weights"))
+    q = np.rint(w * ((1 << bits) - 1)).astype(np.int64)
+    return order, idx, q, b, bits, K, m
+
+
+@pytest.mark.parametrize("name", ["elastic_cow_30_default", "horse_gallop_12_default"])
+def test_previous_vertex_weights_round_trip_and_are_smaller(name):
+    """The real weights of the golden files: both layouts give back exactly the quantized weights
+    (rows summing to L, ascending bones), and the previous-vertex layout is the smaller."""
+    from skingim.codec.vertex_weights import LAYOUTS, decode_vertex_weights, encode_vertex_weights
+
+    order, idx, q, b, bits, K, m = _golden_rest(name)
+    assert m["original"]["weights"] == "previous-vertex"
+    L = (1 << bits) - 1
+    assert (q.sum(axis=1) == L).all()
+    n = len(order)
+    sizes = {}
+    for key, layout in LAYOUTS.items():
+        data = encode_vertex_weights(idx, q, order, b, bits, layout)
+        i2, w2 = decode_vertex_weights(data, n, K, b, bits, order, key)
+        np.testing.assert_array_equal(i2, idx)
+        np.testing.assert_array_equal(w2 * L, q.astype(np.float64))
+        sizes[layout] = len(data)
+    assert sizes["previous-vertex"] < 0.95 * sizes["counts-indices-weights"], sizes
+
+
+@pytest.mark.parametrize("name", ["elastic_cow_30_default", "horse_gallop_12_default"])
+def test_draco_order_mesh_decodes_alike_and_is_smaller(name, datasets):
+    """The rest mesh of a golden case in both mesh layouts: the same rest pose, faces and traversal
+    order, and the input indices beside Draco (varints) take fewer bytes than Draco's attribute."""
+    from skingim.codec.rest_mesh import decode_rest_mesh, encode_rest_mesh
+
+    anim = make_golden.load_case(datasets, name)
+    with ContainerReader(GOLDEN / f"{name}.sgim") as r:
+        m = r.manifest
+        stored = r.read("mesh")
+    o = m["original"]
+    lo, size = np.asarray(m["model"]["offset"]), np.asarray(m["model"]["size"])
+    new = encode_rest_mesh(anim.rest_pose, anim.F, o["position_bits"], lo, size)
+    old = encode_rest_mesh(anim.rest_pose, anim.F, o["position_bits"], lo, size, "draco")
+    assert (new[3], old[3], o["mesh"]) == ("draco-order", "draco", "draco-order")
+    assert new[0] == stored
+    a = decode_rest_mesh(new[0], anim.n_vertices, len(anim.F), "draco-order")
+    b = decode_rest_mesh(old[0], anim.n_vertices, len(anim.F), "draco")
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a[1], canonical_faces(anim.F))
+    step = size.max() / ((1 << o["position_bits"]) - 1)
+    assert np.abs(a[0] - anim.rest_pose).max() <= np.sqrt(3) / 2 * step
+    assert len(new[0]) < len(old[0]), (len(new[0]), len(old[0]))
+
+
+def test_files_in_the_first_layouts_still_decode(tmp_path, datasets):
+    """A golden file rewritten with the members the first layouts' encoder wrote (manifest "mesh":
+    "draco", no "weights"), as files written before the current layouts: the same frames."""
+    from skingim.codec.rest_mesh import encode_rest_mesh
+    from skingim.codec.vertex_weights import LAYOUTS, encode_vertex_weights
+    from skingim.container import ContainerWriter
+
+    name = "elastic_cow_30_default"
+    src = GOLDEN / f"{name}.sgim"
+    order, idx, q, b, bits, K, m = _golden_rest(name)
+    o = dict(m["original"])
+    anim = make_golden.load_case(datasets, name)
+    mesh = encode_rest_mesh(anim.rest_pose, anim.F, o["position_bits"], np.asarray(m["model"]["offset"]),
+                            np.asarray(m["model"]["size"]), "draco")[0]
+    o.pop("weights")
+    o["mesh"] = "draco"
+    old = tmp_path / "old.sgim"
+    replace = {"mesh": mesh, "weights": encode_vertex_weights(idx, q, order, b, bits, LAYOUTS[None])}
+    with ContainerReader(src) as r, ContainerWriter(old, {**r.manifest, "original": o}) as w:
+        for member in r.manifest["members"]:
+            w.add(member, replace.get(member, r.read(member)))
+        for sg in r.segments:
+            w.begin_segment(sg.first, sg.frames)
+            for member in r.segment(sg.index):
+                w.add(member, r.read(member), "stream")
+    with Decoder(src) as d1, Decoder(old) as d0:
+        assert d0.header.original.mesh == "draco" and d0.header.original.weights is None
+        assert d1.header.original.mesh == "draco-order" and d1.header.original.weights == "previous-vertex"
+        np.testing.assert_array_equal(d0.faces, d1.faces)
+        for Y0, Y1 in zip(d0.frames(), d1.frames(), strict=True):
+            np.testing.assert_array_equal(Y0, Y1)
+
+
+def _smooth_weights(n, bones, rng):
+    """Weights of n vertices along a path through `bones` bone centers (neighbours share bones)."""
+    t = np.sort(rng.random(n)) * bones
+    W = np.exp(-((t[:, None] - np.arange(bones)[None] - 0.5) ** 2) / 0.8)
+    W[W < 1e-3] = 0
+    return W / W.sum(axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("bones, bits", [(6, 8), (300, 10), (40, 7), (3, 12), (1, 6)])
+def test_previous_vertex_weights_all_widths(bones, bits):
+    """One- and two-byte indices, weights and residuals (2 L > 255 at 8 bits): exact round trip."""
+    from skingim.codec.vertex_weights import decode_vertex_weights, encode_vertex_weights
+
+    rng = np.random.default_rng(bones + bits)
+    n = 500
+    W = _smooth_weights(n, bones, rng)
+    K = min(4, bones)
+    idx, q = quantize_vertex_weights(W, K, bits)
+    order = rng.permutation(n)
+    data = encode_vertex_weights(idx, q, order, bones, bits)
+    i2, w2 = decode_vertex_weights(data, n, K, bones, bits, order, "previous-vertex")
+    np.testing.assert_array_equal(i2, idx)
+    np.testing.assert_array_equal(np.rint(w2 * ((1 << bits) - 1)), q)
+    assert bones == 1 or (q > 0).sum(axis=1).max() > 1  # some vertices have several influences
+
+
+def test_previous_vertex_weights_refuses_what_breaks_its_rules():
+    from skingim.codec.packing import pack_symbols, unpack
+    from skingim.codec.vertex_weights import decode_vertex_weights, encode_vertex_weights
+
+    rng = np.random.default_rng(5)
+    n, bones, bits = 200, 8, 6
+    idx, q = quantize_vertex_weights(_smooth_weights(n, bones, rng), 4, bits)
+    order = np.arange(n)
+    raw = bytearray(unpack(encode_vertex_weights(idx, q, order, bones, bits), "x"))
+    assert 0 in raw[:n] and raw[0] > 0
+
+    def refused(data, match):
+        with pytest.raises(FormatError, match=match):
+            decode_vertex_weights(pack_symbols(bytes(data)), n, 4, bones, bits, order, "previous-vertex")
+
+    refused(b"\x00" + raw[1:], "first vertex repeats a bone set")
+    refused(raw[:n - 1] + b"\x05" + raw[n:], "counts are not within 1..4")
+    refused(raw + b"\x00", "its counts need")
+    refused(raw[:-1], "its counts need")
+    bad = bytearray(raw)
+    bad[-1] = 63  # a raw weight of L leaves nothing for the vertex's last influence
+    refused(bad, "do not sum to 63")
+    with pytest.raises(FormatError, match="unknown weights layout"):
+        decode_vertex_weights(pack_symbols(bytes(raw)), n, 4, bones, bits, order, "next-vertex")
+
+
+def test_varints_closed_form():
+    from skingim.codec.rest_mesh import from_varints, varints
+
+    z = np.array([0, 1, 127, 128, 16383, 16384, 2 ** 32, 2 ** 35 - 1], dtype=np.uint64)
+    data = varints(z)
+    assert data[:5] == bytes([0, 1, 127, 0x80, 1]) and len(data) == 1 + 1 + 1 + 2 + 2 + 3 + 5 + 5
+    np.testing.assert_array_equal(from_varints(data, len(z), "x"), z)
+    with pytest.raises(FormatError, match="whole values"):
+        from_varints(data[:-1], len(z), "x")
+    with pytest.raises(FormatError, match="longer than 5 bytes"):
+        from_varints(bytes([0x80] * 5 + [1]), 1, "x")
+
+
+def test_draco_order_falls_back_when_draco_would_merge_vertices(monkeypatch):
+    """A grid cut along one row (the row's vertices twice, at the same positions): the repeat rank
+    keeps the copies apart ("draco-order"); with an attribute equal on both (monkeypatched) Draco
+    merges them, the encoder sees it and keeps the index attribute ("draco")."""
+    from skingim.codec import rest_mesh
+
+    k = 5
+    g = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), -1).reshape(-1, 2)
+    V = np.c_[g, (g ** 2).sum(axis=1) * 0.1].astype(np.float64)
+    a = (np.arange(k - 1)[:, None] * k + np.arange(k - 1)[None]).ravel()
+    F = np.concatenate([np.stack([a, a + k, a + 1], 1), np.stack([a + 1, a + k, a + k + 1], 1)])
+    copy = np.arange(len(V))
+    copy[2 * k: 3 * k] = len(V) + np.arange(k)  # the faces above row 2 use the copies
+    F = np.where((F // k).min(axis=1, keepdims=True) >= 2, copy[F], F)
+    V = np.concatenate([V, V[2 * k: 3 * k]])
+    args = (V, F, 10, V.min(axis=0), np.ptp(V, axis=0))
+    data, order, X, layout = rest_mesh.encode_rest_mesh(*args)
+    assert layout == "draco-order"
+    monkeypatch.setattr(rest_mesh, "_repeat_rank", lambda V: np.zeros((len(V), 1), np.uint8))
+    data2, order2, X2, layout2 = rest_mesh.encode_rest_mesh(*args)
+    assert layout2 == "draco"
+    for d, lay in ((data, layout), (data2, layout2)):
+        Xd, Fd, od = rest_mesh.decode_rest_mesh(d, len(V), len(F), lay)
+        np.testing.assert_array_equal(Xd, X)
+        np.testing.assert_array_equal(Fd, canonical_faces(F))

@@ -1,30 +1,73 @@
 // The vertex-domain rest package ("rest_domain": "vertices", connectivity "original"): the input
-// mesh itself, its rest positions and faces in one Draco mesh (`mesh`, each Draco vertex carrying
-// its input index as a generic uint32 attribute), its skinning influences (`weights`) and, with
-// ORCS, its centers of rotation (`centers`). Mirrors the Python decoder of these members; the
-// arrays come back in the input's vertex order, ready to upload as vertex attributes.
+// mesh itself, its rest positions and faces in one Draco mesh with the input's vertex numbering
+// (`mesh`), its skinning influences (`weights`) and, with ORCS, its centers of rotation
+// (`centers`). Mirrors the Python decoder of these members (skingim.codec.rest_mesh,
+// vertex_weights, vertex_centers) in both layouts of each; the arrays come back in the input's
+// vertex order, ready to upload as vertex attributes.
 
-import { fromBytePlanesZigzag, unxz } from './bytes.js';
+import { fromBytePlanesZigzag, unxz, unzigzag, view } from './bytes.js';
 import { decodeDracoMesh, renumberFaces } from './connectivity.js';
 import { get } from './decoder.js';
 import { FormatError } from './errors.js';
 
+const VARINT_BYTES = 5;
+
+/**
+ * LEB128 varints of zigzag differences -> Int32Array (n) of their running sums (the input index
+ * of every Draco vertex); exactly n whole values of at most five bytes.
+ */
+function varintOrder(raw, n) {
+  const order = new Int32Array(n);
+  let j = 0, acc = 0, z = 0, shift = 0, len = 0;
+  for (let i = 0; i < raw.length; i++) {
+    const b = raw[i];
+    z += (b & 0x7f) * 2 ** shift;
+    shift += 7;
+    len++;
+    if (b & 0x80) {
+      if (len >= VARINT_BYTES) throw new FormatError(`mesh member's vertex order holds a value longer than ${VARINT_BYTES} bytes`);
+      continue;
+    }
+    if (j >= n) throw new FormatError(`mesh member's vertex order holds more than ${n} values`);
+    acc += unzigzag(z);
+    order[j++] = acc;
+    z = 0; shift = 0; len = 0;
+  }
+  if (j !== n || len) throw new FormatError(`mesh member's vertex order holds ${j} whole values, expected ${n}`);
+  return order;
+}
+
 /**
  * `mesh` member -> {rest: Float32Array (3n, input order), faces: Uint32Array (3m, input numbering),
  * order: Int32Array (n): Draco vertex j is input vertex order[j] (the traversal order)}.
+ * Layout "draco": the Draco mesh alone, each vertex carrying its input index as a generic uint32
+ * attribute; "draco-order": a 4-byte little-endian length, the Draco mesh, then the xz'd input
+ * indices in Draco's vertex order as LEB128 varints of zigzag differences (the first from 0).
  */
-export async function decodeVertexMesh(data, n, m) {
-  const { P, Fd, G: idx } = await decodeDracoMesh(data, 'mesh member', (np, nf) => {
+export async function decodeVertexMesh(data, n, m, layout = 'draco') {
+  const check = (np, nf) => {
     if (np !== n || nf !== m) {
       throw new FormatError(`mesh member holds ${np} vertices and ${nf} faces, the manifest ${n} and ${m}`);
     }
-  }, true);
+  };
+  let P, Fd, idx;
+  if (layout === 'draco') {
+    ({ P, Fd, G: idx } = await decodeDracoMesh(data, 'mesh member', check, true));
+  } else if (layout === 'draco-order') {
+    const size = data.length >= 4 ? view(data).getUint32(0, true) : Infinity;
+    if (size > data.length - 4) throw new FormatError(`mesh member is corrupt: it holds ${data.length} bytes, fewer than its Draco mesh`);
+    ({ P, Fd } = await decodeDracoMesh(data.subarray(4, 4 + size), 'mesh member', check));
+    const raw = await unxz(data.subarray(4 + size), "mesh member's vertex order");
+    idx = varintOrder(raw, n);
+  } else {
+    throw new FormatError(`unknown rest mesh encoding ${layout}`);
+  }
   const seen = new Uint8Array(n);
   const order = new Int32Array(n);
   const rest = new Float32Array(3 * n);
   for (let j = 0; j < n; j++) {
     const v = idx[j];
-    if (v >= n || seen[v]) throw new FormatError('mesh member: the input indices are not a permutation of the vertices');
+    if (!(v >= 0 && v < n) || seen[v]) throw new FormatError("mesh member's input indices are not a permutation of the vertices");
     seen[v] = 1;
     order[j] = v;
     rest[3 * v] = P[3 * j];
@@ -34,25 +77,19 @@ export async function decodeVertexMesh(data, n, m) {
   return { rest, faces: renumberFaces(Fd, order, 'mesh member'), order };
 }
 
+/** A stream of values of w bytes (w = 2: all high bytes, then all low bytes) at `at`, count `len`. */
+function reader(raw, at, len, w) {
+  return w === 1 ? (i) => raw[at + i] : (i) => (raw[at + i] << 8) | raw[at + len + i];
+}
+
+const sumError = (L) => new FormatError(`weights member's weights do not sum to ${L} with every influence above zero`);
+
 /**
- * `weights` member -> {bones: Int32Array (4n), weights: Float32Array (4n)}, input vertex order,
- * four slots a vertex (unused slots: the previous slot's bone, weight 0).
- *
- * Layout (traversal order): n influence counts c_j (1..K, one byte each); the sum(c) bone indices
- * (each vertex's c_j, strictly ascending); the sum(c - 1) quantized weights (each vertex's first
- * c_j - 1, the last one is L - the others, L = 2^b - 1; every weight above zero). An index takes
- * one byte with at most 256 bones, a weight one byte with b <= 8; else two, its stream stored as
- * the high bytes, then the low bytes. The whole lzma'd.
+ * Layout "counts-indices-weights": n influence counts c_j (1..K); the sum(c) bone indices; the
+ * sum(c - 1) quantized weights (each vertex's first c_j - 1) -> {cnt, B, Q} in traversal order,
+ * four slots a vertex (Q of the last used slot left 0).
  */
-export async function decodeVertexWeights(data, order, K, bits, bones) {
-  const n = order.length;
-  if (!(K >= 1 && K <= 4) || !(bits >= 1 && bits <= 16) || !(bones >= 1)) {
-    throw new FormatError(`weights member: ${K} influences of ${bits} bits over ${bones} bones is not a valid layout`);
-  }
-  const wi = bones - 1 < 256 ? 1 : 2;
-  const L = 2 ** bits - 1;
-  const ww = L < 256 ? 1 : 2;
-  const raw = await unxz(data, 'weights member');
+function decodeFirst(raw, n, K, wi, ww) {
   if (raw.length < n) throw new FormatError(`weights member holds ${raw.length} bytes, fewer than its ${n} influence counts`);
   let total = 0;
   for (let j = 0; j < n; j++) {
@@ -62,29 +99,97 @@ export async function decodeVertexWeights(data, order, K, bits, bones) {
   }
   const need = n + wi * total + ww * (total - n);
   if (raw.length !== need) throw new FormatError(`weights member holds ${raw.length} bytes, its counts need ${need}`);
-  const ib = n, wb = n + wi * total, nw = total - n;
-  const index = (i) => (wi === 1 ? raw[ib + i] : (raw[ib + i] << 8) | raw[ib + total + i]);
-  const weight = (i) => (ww === 1 ? raw[wb + i] : (raw[wb + i] << 8) | raw[wb + nw + i]);
-  const outB = new Int32Array(4 * n);
-  const outW = new Float32Array(4 * n);
+  const index = reader(raw, n, total, wi), weight = reader(raw, n + wi * total, total - n, ww);
+  const cnt = raw.subarray(0, n), B = new Int32Array(4 * n), Q = new Int32Array(4 * n);
   let pi = 0, pw = 0;
   for (let j = 0; j < n; j++) {
-    const c = raw[j];
+    for (let s = 0; s < cnt[j]; s++) {
+      B[4 * j + s] = index(pi++);
+      if (s < cnt[j] - 1) Q[4 * j + s] = weight(pw++);
+    }
+  }
+  return { cnt, B, Q };
+}
+
+/**
+ * Layout "previous-vertex": n bytes s_j (0: the bone set of vertex j - 1 again, else c_j); the
+ * ascending bone indices of the vertices with s_j > 0; the zigzag residuals of the coded slots
+ * (a vertex's first c_j - 1) whose bone is a coded slot of the previous vertex too, against that
+ * weight; the other coded slots' weights -> {cnt, B, Q} as decodeFirst.
+ */
+function decodePrevious(raw, n, K, wi, ww, wd, L) {
+  if (raw.length < n) throw new FormatError(`weights member holds ${raw.length} bytes, fewer than its ${n} influence counts`);
+  const cnt = new Uint8Array(n);
+  let ni = 0;
+  for (let j = 0; j < n; j++) {
+    const s = raw[j];
+    if (s > K || (j === 0 && s === 0)) {
+      throw new FormatError(`weights member's influence counts are not within 1..${K} (or the first vertex repeats a bone set)`);
+    }
+    cnt[j] = s || cnt[j - 1];
+    ni += s;
+  }
+  if (raw.length < n + wi * ni) throw new FormatError(`weights member holds ${raw.length} bytes, its counts need at least ${n + wi * ni}`);
+  const index = reader(raw, n, ni, wi);
+  const B = new Int32Array(4 * n), src = new Int8Array(4 * n).fill(-1);
+  let pi = 0, npred = 0, nraw = 0;
+  for (let j = 0; j < n; j++) {
+    const c = cnt[j];
+    for (let s = 0; s < c; s++) B[4 * j + s] = raw[j] ? index(pi++) : B[4 * (j - 1) + s];
+    for (let s = 0; s < c - 1; s++) {
+      for (let t = 0; j > 0 && t < cnt[j - 1] - 1; t++) if (B[4 * (j - 1) + t] === B[4 * j + s]) src[4 * j + s] = t;
+      if (src[4 * j + s] >= 0) npred++; else nraw++;
+    }
+  }
+  const at = n + wi * ni, need = at + wd * npred + ww * nraw;
+  if (raw.length !== need) throw new FormatError(`weights member holds ${raw.length} bytes, its counts need ${need}`);
+  const resid = reader(raw, at, npred, wd), weight = reader(raw, at + wd * npred, nraw, ww);
+  const Q = new Int32Array(4 * n);
+  let ip = 0, ir = 0;
+  for (let j = 0; j < n; j++) {
+    for (let s = 0; s < cnt[j] - 1; s++) {
+      const t = src[4 * j + s];
+      const q = t >= 0 ? Q[4 * (j - 1) + t] + unzigzag(resid(ip++)) : weight(ir++);
+      if (q < 1 || q > L) throw sumError(L);
+      Q[4 * j + s] = q;
+    }
+  }
+  return { cnt, B, Q };
+}
+
+/**
+ * `weights` member -> {bones: Int32Array (4n), weights: Float32Array (4n)}, input vertex order,
+ * four slots a vertex (unused slots: the previous slot's bone, weight 0). `layout` is the
+ * manifest's original.weights (absent: "counts-indices-weights", else "previous-vertex"). In both,
+ * vertices in the traversal order, an index takes one byte with at most 256 bones, a weight one
+ * byte with b <= 8 (a residual with 2 L < 256); else two, the stream stored as the high bytes,
+ * then the low bytes; the last used slot's weight is L minus the others, L = 2^b - 1; xz'd.
+ */
+export async function decodeVertexWeights(data, order, K, bits, bones, layout = undefined) {
+  const n = order.length;
+  if (!(K >= 1 && K <= 4) || !(bits >= 1 && bits <= 16) || !(bones >= 1)) {
+    throw new FormatError(`weights member: ${K} influences of ${bits} bits over ${bones} bones is not a valid layout`);
+  }
+  if (layout !== undefined && layout !== null && layout !== 'previous-vertex') throw new FormatError(`unknown weights layout ${layout}`);
+  const wi = bones - 1 < 256 ? 1 : 2;
+  const L = 2 ** bits - 1;
+  const ww = L < 256 ? 1 : 2, wd = 2 * L < 256 ? 1 : 2;
+  const raw = await unxz(data, 'weights member');
+  const { cnt, B, Q } = layout === 'previous-vertex' ? decodePrevious(raw, n, K, wi, ww, wd, L) : decodeFirst(raw, n, K, wi, ww);
+  const outB = new Int32Array(4 * n);
+  const outW = new Float32Array(4 * n);
+  for (let j = 0; j < n; j++) {
+    const c = cnt[j];
     const v = order[j];
     let sum = 0, prev = -1;
     for (let s = 0; s < 4; s++) {
       if (s < c) {
-        const b = index(pi++);
+        const b = B[4 * j + s];
         if (b >= bones || b <= prev) throw new FormatError("weights member's bone indices are beyond the skeleton or not ascending");
         prev = b;
-        let q;
-        if (s < c - 1) {
-          q = weight(pw++);
-          sum += q;
-        } else {
-          q = L - sum;
-        }
-        if (q <= 0) throw new FormatError(`weights member's weights do not sum to ${L} with every influence above zero`);
+        const q = s < c - 1 ? Q[4 * j + s] : L - sum;
+        sum += q;
+        if (q <= 0) throw sumError(L);
         outB[4 * v + s] = b;
         outW[4 * v + s] = q / L;
       } else {
@@ -126,15 +231,15 @@ export async function readVertexRestPackage(members, m) {
     return d;
   };
   const o = get(m, 'original');
-  if (o.mesh !== 'draco') throw new FormatError(`unknown rest mesh encoding ${o.mesh}`);
+  if (o.mesh !== 'draco' && o.mesh !== 'draco-order') throw new FormatError(`unknown rest mesh encoding ${o.mesh}`);
   const n = +get(m, 'original', 'vertices'), nf = +get(m, 'original', 'faces');
   const bones = +get(m, 'skeleton', 'bones');
   const offset = get(m, 'model', 'offset').map(Number);
   const size = [].concat(get(m, 'model', 'size')).map(Number);
   while (size.length < 3) size.push(size[0]);
-  const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf);
+  const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf, o.mesh);
   const K = +get(m, 'original', 'influences'), bits = +get(m, 'original', 'weight_bits');
-  const w = await decodeVertexWeights(need('weights'), order, K, bits, bones);
+  const w = await decodeVertexWeights(need('weights'), order, K, bits, bones, o.weights);
   let centers = null;
   if (get(m, 'skinning', 'method') === 'orcs') centers = await decodeVertexCenters(need('centers'), order, offset, size);
   return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size };

@@ -76,13 +76,17 @@ def from_varints(raw: bytes, n: int, what: str) -> np.ndarray:
     return np.add.reduceat((b & np.uint64(0x7F)) << (np.uint64(7) * pos.astype(np.uint64)), starts)
 
 
-def _draco(V, F, bits, lo, size, attribute):
+def _draco(V, F, bits, lo, size, attribute) -> bytes:
+    """DracoPy.encode with the member's settings; ValueError when Draco refuses the mesh."""
     import DracoPy
 
-    return bytes(DracoPy.encode(
-        V, F.astype(np.uint32), quantization_bits=int(bits), compression_level=MESH_COMPRESSION_LEVEL,
-        quantization_origin=[float(x) for x in np.asarray(lo, dtype=np.float64)],
-        quantization_range=float(np.max(size)), generic_attributes={INDEX_ATTRIBUTE: attribute}))
+    try:
+        return bytes(DracoPy.encode(
+            V, F.astype(np.uint32), quantization_bits=int(bits), compression_level=MESH_COMPRESSION_LEVEL,
+            quantization_origin=[float(x) for x in np.asarray(lo, dtype=np.float64)],
+            quantization_range=float(np.max(size)), generic_attributes={INDEX_ATTRIBUTE: attribute}))
+    except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types (e.g. all faces degenerate)
+        raise ValueError(f"Draco does not keep this mesh: {exc}") from None
 
 
 def _repeat_rank(V: np.ndarray) -> np.ndarray:
@@ -129,14 +133,14 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
     if not np.array_equal(Fd, canonical_faces(F)):
         raise ValueError("Draco does not keep this mesh's faces (degenerate or repeated faces)")
     if layout == DRACO_ORDER:
-        mesh = _draco(V, F, bits, lo, size, _repeat_rank(V))
-        new = (len(mesh).to_bytes(4, "little") + mesh
-               + pack_symbols(varints(zigzag(np.diff(order, prepend=0)))))
         try:
+            mesh = _draco(V, F, bits, lo, size, _repeat_rank(V))
+            new = (len(mesh).to_bytes(4, "little") + mesh
+                   + pack_symbols(varints(zigzag(np.diff(order, prepend=0)))))
             X2, Fd2, order2 = decode_rest_mesh(new, n, len(F), DRACO_ORDER)
             if np.array_equal(X2, X) and np.array_equal(Fd2, Fd) and np.array_equal(order2, order):
                 return new, order, X, DRACO_ORDER
-        except FormatError:
+        except (ValueError, FormatError):
             pass  # Draco merged or reordered vertices without the index attribute: keep it
     return data, order, X, DRACO_INDEX
 
@@ -171,7 +175,8 @@ def decode_rest_mesh(data: bytes, n: int, m: int,
         data = bytes(data)
         size = int.from_bytes(data[:4], "little")
         if len(data) < 4 or size > len(data) - 4:
-            raise FormatError(f"mesh member of {len(data)} bytes is shorter than its Draco mesh")
+            raise FormatError(f"mesh member is corrupt: it holds {len(data)} bytes, fewer than its "
+                              "Draco mesh")
         P, Fd, _ = _draco_arrays(data[4: 4 + size], what)
         idx = None
     else:

@@ -185,7 +185,7 @@ def test_auto_falls_back_to_the_geometry_image(datasets, tmp_path):
 # ---- member layouts: "previous-vertex" weights and "draco-order" mesh against the first layouts
 
 def _golden_rest(name):
-    """(order, idx, q, bones, bits, K, manifest) of a golden vertex-domain file."""
+    """(order, idx, q, bones, bits, K, manifest, faces) of a golden vertex-domain file."""
     from skingim.codec.rest_mesh import decode_rest_mesh
     from skingim.codec.vertex_weights import decode_vertex_weights
 
@@ -193,11 +193,12 @@ def _golden_rest(name):
     with ContainerReader(path) as r:
         m = r.manifest
         o = m["original"]
-        _, _, order = decode_rest_mesh(r.read("mesh"), o["vertices"], o["faces"], o["mesh"])
+        _, F, order = decode_rest_mesh(r.read("mesh"), o["vertices"], o["faces"], o["mesh"])
         b, bits, K = m["skeleton"]["bones"], o["weight_bits"], o["influences"]
-        idx, w = decode_vertex_weights(r.read("weights"), o["vertices"], K, b, bits, order, o.get("weights"))
+        idx, w = decode_vertex_weights(r.read("weights"), o["vertices"], K, b, bits, order, o.get("weights"),
+                                       F)
     q = np.rint(w * ((1 << bits) - 1)).astype(np.int64)
-    return order, idx, q, b, bits, K, m
+    return order, idx, q, b, bits, K, m, F
 
 
 @pytest.mark.parametrize("name", ["elastic_cow_30_default", "horse_gallop_12_default"])
@@ -206,15 +207,15 @@ def test_previous_vertex_weights_round_trip_and_are_smaller(name):
     (rows summing to L, ascending bones), and the previous-vertex layout is the smaller."""
     from skingim.codec.vertex_weights import LAYOUTS, decode_vertex_weights, encode_vertex_weights
 
-    order, idx, q, b, bits, K, m = _golden_rest(name)
+    order, idx, q, b, bits, K, m, F = _golden_rest(name)
     assert m["original"]["weights"] == "previous-vertex"
     L = (1 << bits) - 1
     assert (q.sum(axis=1) == L).all()
     n = len(order)
     sizes = {}
     for key, layout in LAYOUTS.items():
-        data = encode_vertex_weights(idx, q, order, b, bits, layout)
-        i2, w2 = decode_vertex_weights(data, n, K, b, bits, order, key)
+        data = encode_vertex_weights(idx, q, order, b, bits, layout, F)
+        i2, w2 = decode_vertex_weights(data, n, K, b, bits, order, key, F)
         np.testing.assert_array_equal(i2, idx)
         np.testing.assert_array_equal(w2 * L, q.astype(np.float64))
         sizes[layout] = len(data)
@@ -256,7 +257,7 @@ def test_files_in_the_first_layouts_still_decode(tmp_path, datasets):
 
     name = "elastic_cow_30_default"
     src = GOLDEN / f"{name}.sgim"
-    order, idx, q, b, bits, K, m = _golden_rest(name)
+    order, idx, q, b, bits, K, m, _ = _golden_rest(name)
     o = dict(m["original"])
     anim = make_golden.load_case(datasets, name)
     mesh = encode_rest_mesh(anim.rest_pose, anim.F, o["position_bits"], np.asarray(m["model"]["offset"]),
@@ -281,29 +282,40 @@ def test_files_in_the_first_layouts_still_decode(tmp_path, datasets):
 
 
 def _smooth_weights(n, bones, rng):
-    """Weights of n vertices along a path through `bones` bone centers (neighbours share bones)."""
+    """Weights of n vertices along a path through `bones` bone centers (neighbours share bones) and
+    the faces of a triangle strip along it (vertex i, i + 1, i + 2)."""
     t = np.sort(rng.random(n)) * bones
     W = np.exp(-((t[:, None] - np.arange(bones)[None] - 0.5) ** 2) / 0.8)
     W[W < 1e-3] = 0
-    return W / W.sum(axis=1, keepdims=True)
+    i = np.arange(n - 2)
+    return W / W.sum(axis=1, keepdims=True), np.stack([i, i + 1 + i % 2, i + 2 - i % 2], axis=1)
+
+
+def _symbols(data, n):
+    from skingim.codec.packing import unpack
+
+    return np.frombuffer(unpack(data, "x"), dtype=np.uint8)[:n]
 
 
 @pytest.mark.parametrize("bones, bits", [(6, 8), (300, 10), (40, 7), (3, 12), (1, 6)])
 def test_previous_vertex_weights_all_widths(bones, bits):
-    """One- and two-byte indices, weights and residuals (2 L > 255 at 8 bits): exact round trip."""
+    """One- and two-byte indices, weights and residuals (2 L > 255 at 8 bits), sets repeated from
+    the previous vertex and from mesh neighbours (a shuffled traversal): exact round trip."""
     from skingim.codec.vertex_weights import decode_vertex_weights, encode_vertex_weights
 
     rng = np.random.default_rng(bones + bits)
     n = 500
-    W = _smooth_weights(n, bones, rng)
+    W, F = _smooth_weights(n, bones, rng)
     K = min(4, bones)
     idx, q = quantize_vertex_weights(W, K, bits)
-    order = rng.permutation(n)
-    data = encode_vertex_weights(idx, q, order, bones, bits)
-    i2, w2 = decode_vertex_weights(data, n, K, bones, bits, order, "previous-vertex")
-    np.testing.assert_array_equal(i2, idx)
-    np.testing.assert_array_equal(np.rint(w2 * ((1 << bits) - 1)), q)
+    for order in (np.arange(n), rng.permutation(n)):
+        data = encode_vertex_weights(idx, q, order, bones, bits, "previous-vertex", F)
+        i2, w2 = decode_vertex_weights(data, n, K, bones, bits, order, "previous-vertex", F)
+        np.testing.assert_array_equal(i2, idx)
+        np.testing.assert_array_equal(np.rint(w2 * ((1 << bits) - 1)), q)
     assert bones == 1 or (q > 0).sum(axis=1).max() > 1  # some vertices have several influences
+    if bones > 1:
+        assert (_symbols(data, n) > K).sum() > 10  # sets repeated from a mesh neighbour
 
 
 def test_previous_vertex_weights_refuses_what_breaks_its_rules():
@@ -312,24 +324,25 @@ def test_previous_vertex_weights_refuses_what_breaks_its_rules():
 
     rng = np.random.default_rng(5)
     n, bones, bits = 200, 8, 6
-    idx, q = quantize_vertex_weights(_smooth_weights(n, bones, rng), 4, bits)
-    order = np.arange(n)
-    raw = bytearray(unpack(encode_vertex_weights(idx, q, order, bones, bits), "x"))
+    W, F = _smooth_weights(n, bones, rng)
+    idx, q = quantize_vertex_weights(W, 4, bits)
+    order = rng.permutation(n)
+    raw = bytearray(unpack(encode_vertex_weights(idx, q, order, bones, bits, "previous-vertex", F), "x"))
     assert 0 in raw[:n] and raw[0] > 0
 
     def refused(data, match):
         with pytest.raises(FormatError, match=match):
-            decode_vertex_weights(pack_symbols(bytes(data)), n, 4, bones, bits, order, "previous-vertex")
+            decode_vertex_weights(pack_symbols(bytes(data)), n, 4, bones, bits, order, "previous-vertex", F)
 
     refused(b"\x00" + raw[1:], "first vertex repeats a bone set")
-    refused(raw[:n - 1] + b"\x05" + raw[n:], "counts are not within 1..4")
+    refused(raw[:n - 1] + b"\xfe" + raw[n:], "a mesh neighbour a vertex does not have")
     refused(raw + b"\x00", "its counts need")
     refused(raw[:-1], "its counts need")
     bad = bytearray(raw)
     bad[-1] = 63  # a raw weight of L leaves nothing for the vertex's last influence
     refused(bad, "do not sum to 63")
     with pytest.raises(FormatError, match="unknown weights layout"):
-        decode_vertex_weights(pack_symbols(bytes(raw)), n, 4, bones, bits, order, "next-vertex")
+        decode_vertex_weights(pack_symbols(bytes(raw)), n, 4, bones, bits, order, "next-vertex", F)
 
 
 def test_varints_closed_form():

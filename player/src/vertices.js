@@ -112,32 +112,73 @@ function decodeFirst(raw, n, K, wi, ww) {
 }
 
 /**
- * Layout "previous-vertex": n bytes s_j (0: the bone set of vertex j - 1 again, else c_j); the
- * ascending bone indices of the vertices with s_j > 0; the zigzag residuals of the coded slots
- * (a vertex's first c_j - 1) whose bone is a coded slot of the previous vertex too, against that
- * weight; the other coded slots' weights -> {cnt, B, Q} as decodeFirst.
+ * The mesh neighbours of every vertex that come before it in the traversal, vertex j - 1 left
+ * out, latest first (skingim.codec.vertex_weights.earlier_neighbours) -> {first: Int32Array
+ * (n + 1), u: Int32Array}: the neighbour of rank r of vertex t is u[first[t] + r] while that is
+ * below first[t + 1]. `faces` in the input's numbering, `order` the traversal order.
  */
-function decodePrevious(raw, n, K, wi, ww, wd, L) {
+function earlierNeighbours(faces, order) {
+  const n = order.length;
+  const pos = new Int32Array(n);
+  for (let j = 0; j < n; j++) pos[order[j]] = j;
+  const codes = new Float64Array(faces.length);
+  let k = 0;
+  for (let f = 0; f < faces.length; f += 3) {
+    for (let e = 0; e < 3; e++) {
+      const a = pos[faces[f + e]], b = pos[faces[f + ((e + 1) % 3)]];
+      const t = Math.max(a, b), u = Math.min(a, b);
+      if (u < t - 1) codes[k++] = t * n + (n - 1 - u);
+    }
+  }
+  const sorted = codes.subarray(0, k).sort();
+  const first = new Int32Array(n + 1), u = new Int32Array(k);
+  let m = 0;
+  for (let i = 0; i < k; i++) {
+    if (i > 0 && sorted[i] === sorted[i - 1]) continue;
+    const t = Math.floor(sorted[i] / n);
+    u[m++] = n - 1 - (sorted[i] - t * n);
+    first[t + 1]++;
+  }
+  for (let t = 0; t < n; t++) first[t + 1] += first[t];
+  return { first, u: u.subarray(0, m) };
+}
+
+/**
+ * Layout "previous-vertex": n bytes s_j (0: the bone set of vertex j - 1 again; K + 1 + r: the set
+ * of the earlier mesh neighbour of rank r; else c_j); the ascending bone indices of the vertices
+ * with 1 <= s_j <= K; the zigzag residuals of the coded slots (a vertex's first c_j - 1) whose bone
+ * is a coded slot of the vertex's parent too (vertex j - 1, or with s_j > K that neighbour),
+ * against that weight; the other coded slots' weights -> {cnt, B, Q} as decodeFirst.
+ */
+function decodePrevious(raw, n, K, wi, ww, wd, L, faces, order) {
   if (raw.length < n) throw new FormatError(`weights member holds ${raw.length} bytes, fewer than its ${n} influence counts`);
-  const cnt = new Uint8Array(n);
-  let ni = 0;
+  const cnt = new Uint8Array(n), ref = new Int32Array(n), parent = new Int32Array(n);
+  let nbr = null, ni = 0;
   for (let j = 0; j < n; j++) {
     const s = raw[j];
-    if (s > K || (j === 0 && s === 0)) {
-      throw new FormatError(`weights member's influence counts are not within 1..${K} (or the first vertex repeats a bone set)`);
+    if (j === 0 && s === 0) throw new FormatError("weights member's first vertex repeats a bone set");
+    if (s > K) {
+      nbr = nbr || earlierNeighbours(faces, order);
+      const at = nbr.first[j] + s - K - 1;
+      if (at >= nbr.first[j + 1]) throw new FormatError('weights member refers to a mesh neighbour a vertex does not have');
+      ref[j] = nbr.u[at];
+      parent[j] = ref[j];
+    } else {
+      ref[j] = s === 0 ? j - 1 : j;
+      parent[j] = j - 1;
     }
-    cnt[j] = s || cnt[j - 1];
-    ni += s;
+    cnt[j] = ref[j] === j ? s : cnt[ref[j]];
+    if (ref[j] === j) ni += s;
   }
   if (raw.length < n + wi * ni) throw new FormatError(`weights member holds ${raw.length} bytes, its counts need at least ${n + wi * ni}`);
   const index = reader(raw, n, ni, wi);
   const B = new Int32Array(4 * n), src = new Int8Array(4 * n).fill(-1);
   let pi = 0, npred = 0, nraw = 0;
   for (let j = 0; j < n; j++) {
-    const c = cnt[j];
-    for (let s = 0; s < c; s++) B[4 * j + s] = raw[j] ? index(pi++) : B[4 * (j - 1) + s];
+    const c = cnt[j], p = parent[j];
+    for (let s = 0; s < c; s++) B[4 * j + s] = ref[j] === j ? index(pi++) : B[4 * ref[j] + s];
     for (let s = 0; s < c - 1; s++) {
-      for (let t = 0; j > 0 && t < cnt[j - 1] - 1; t++) if (B[4 * (j - 1) + t] === B[4 * j + s]) src[4 * j + s] = t;
+      for (let t = 0; p >= 0 && t < cnt[p] - 1; t++) if (B[4 * p + t] === B[4 * j + s]) src[4 * j + s] = t;
       if (src[4 * j + s] >= 0) npred++; else nraw++;
     }
   }
@@ -149,7 +190,7 @@ function decodePrevious(raw, n, K, wi, ww, wd, L) {
   for (let j = 0; j < n; j++) {
     for (let s = 0; s < cnt[j] - 1; s++) {
       const t = src[4 * j + s];
-      const q = t >= 0 ? Q[4 * (j - 1) + t] + unzigzag(resid(ip++)) : weight(ir++);
+      const q = t >= 0 ? Q[4 * parent[j] + t] + unzigzag(resid(ip++)) : weight(ir++);
       if (q < 1 || q > L) throw sumError(L);
       Q[4 * j + s] = q;
     }
@@ -160,12 +201,13 @@ function decodePrevious(raw, n, K, wi, ww, wd, L) {
 /**
  * `weights` member -> {bones: Int32Array (4n), weights: Float32Array (4n)}, input vertex order,
  * four slots a vertex (unused slots: the previous slot's bone, weight 0). `layout` is the
- * manifest's original.weights (absent: "counts-indices-weights", else "previous-vertex"). In both,
+ * manifest's original.weights (absent: "counts-indices-weights", else "previous-vertex", which
+ * needs the faces, input numbering). In both,
  * vertices in the traversal order, an index takes one byte with at most 256 bones, a weight one
  * byte with b <= 8 (a residual with 2 L < 256); else two, the stream stored as the high bytes,
  * then the low bytes; the last used slot's weight is L minus the others, L = 2^b - 1; xz'd.
  */
-export async function decodeVertexWeights(data, order, K, bits, bones, layout = undefined) {
+export async function decodeVertexWeights(data, order, K, bits, bones, layout = undefined, faces = null) {
   const n = order.length;
   if (!(K >= 1 && K <= 4) || !(bits >= 1 && bits <= 16) || !(bones >= 1)) {
     throw new FormatError(`weights member: ${K} influences of ${bits} bits over ${bones} bones is not a valid layout`);
@@ -175,7 +217,7 @@ export async function decodeVertexWeights(data, order, K, bits, bones, layout = 
   const L = 2 ** bits - 1;
   const ww = L < 256 ? 1 : 2, wd = 2 * L < 256 ? 1 : 2;
   const raw = await unxz(data, 'weights member');
-  const { cnt, B, Q } = layout === 'previous-vertex' ? decodePrevious(raw, n, K, wi, ww, wd, L) : decodeFirst(raw, n, K, wi, ww);
+  const { cnt, B, Q } = layout === 'previous-vertex' ? decodePrevious(raw, n, K, wi, ww, wd, L, faces, order) : decodeFirst(raw, n, K, wi, ww);
   const outB = new Int32Array(4 * n);
   const outW = new Float32Array(4 * n);
   for (let j = 0; j < n; j++) {
@@ -239,7 +281,7 @@ export async function readVertexRestPackage(members, m) {
   while (size.length < 3) size.push(size[0]);
   const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf, o.mesh);
   const K = +get(m, 'original', 'influences'), bits = +get(m, 'original', 'weight_bits');
-  const w = await decodeVertexWeights(need('weights'), order, K, bits, bones, o.weights);
+  const w = await decodeVertexWeights(need('weights'), order, K, bits, bones, o.weights, faces);
   let centers = null;
   if (get(m, 'skinning', 'method') === 'orcs') centers = await decodeVertexCenters(need('centers'), order, offset, size);
   return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size };

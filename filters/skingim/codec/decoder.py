@@ -109,7 +109,7 @@ class Decoder:
         n, b = o.vertices, m.skeleton.bones
         X, self.faces, order = decode_rest_mesh(self.reader.read("mesh"), n, o.faces, o.mesh)
         idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order,
-                                       o.weights)
+                                       o.weights, self.faces)
         C = None
         if m.skinning == "orcs":
             if m.centers == "texture":

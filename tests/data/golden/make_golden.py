@@ -139,7 +139,7 @@ def member_cases() -> dict:
 
     def weights_out(layout):
         def out(data):
-            i, w = vertex_weights.decode_vertex_weights(data, 6, 4, 6, 8, worder, layout)
+            i, w = vertex_weights.decode_vertex_weights(data, 6, 4, 6, 8, worder, layout, octa)
             return [i.tolist(), np.round(w, 6).tolist()]
         return out
 
@@ -148,7 +148,7 @@ def member_cases() -> dict:
 
     def weights_in(layout):
         return lambda: vertex_weights.encode_vertex_weights(
-            *vertex_weights.quantize_vertex_weights(Wd, 4, 8), worder, 6, 8, layout)
+            *vertex_weights.quantize_vertex_weights(Wd, 4, 8), worder, 6, 8, layout, octa)
 
     want_mesh = [octa_v.tolist(), faces.canonical_faces(octa).tolist(), list(range(6))]
     first = vertex_weights.LAYOUTS[None]  # the first weights layout (manifest: no "weights")

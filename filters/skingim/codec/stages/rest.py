@@ -182,8 +182,8 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     K = min(MAX_INFLUENCES, b)
     wb = s.resolved_weight_bits()
     Wv = np.asarray(sk.skel.W, dtype=np.float64)
-    weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb)
-    idx, w = decode_vertex_weights(weights, n, K, b, wb, order, PREVIOUS_VERTEX)
+    weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb, PREVIOUS_VERTEX, F)
+    idx, w = decode_vertex_weights(weights, n, K, b, wb, order, PREVIOUS_VERTEX, F)
     members = {"mesh": mesh, "weights": weights}
     C = None
     if sk.skinning == "orcs":

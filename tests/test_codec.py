@@ -108,9 +108,10 @@ def test_roundtrip_cow_error_bounds(cow, cow_sgim):
         mean.append(h["mean_pct"])
         mx.append(h["max_pct"])
         mean_s.append(ev.compare(Ys[f], cow.F, diag=diag)["mean_pct"])
-    # measured (W=64, 8 bones, svtav1 crf 55), percent of the whole diagonal: mean 0.014 .. 0.031
-    # (skinning only 0.016 .. 0.32), max 0.20 .. 0.23
-    assert max(mean) < 0.05
+    # measured (8 bones, vertex domain, a residual basis chosen), percent of the whole diagonal:
+    # mean 0.024 .. 0.053 (the basis leaves small errors on many vertices where corrections left
+    # large ones on few; the bound is on the max), max below 0.3
+    assert max(mean) < 0.065
     assert max(mx) < 0.3
     assert np.mean(mean) < 0.5 * np.mean(mean_s)  # the DT improves on skinning alone
     # the output-vertex corrections keep every vertex within 0.3 % of its frame's diagonal

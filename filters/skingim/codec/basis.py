@@ -12,7 +12,7 @@ with B_j (n,3) integer fields (``basis``, sent once), w_j their float scales (th
 corrections then fix the vertices the basis leaves above the threshold, so the error bound holds
 whatever the basis captures.
 
-Layouts (both: zigzag, 4 byte planes, lzma, as the other integer members):
+Layouts (both: zigzag, 4 byte planes, lzma with the symbol settings of `packing.pack_symbols`):
 
 * ``basis``: 3m rows of n values, row 3j + a the axis a of B_j in the traversal order of the
   ``mesh`` member (Draco's vertex order: neighbours in it are mostly neighbours on the surface),
@@ -27,7 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skingim.codec.packing import LZMA_PRESET, byte_planes, from_byte_planes, pack, unpack, unzigzag, zigzag
+from skingim.codec.packing import (
+    LZMA_PRESET,
+    byte_planes,
+    from_byte_planes,
+    pack_symbols,
+    unpack,
+    unzigzag,
+    zigzag,
+)
 from skingim.errors import FormatError
 
 __all__ = ["BasisInfo", "MAX_COMPONENTS", "encode_basis", "decode_basis", "encode_coefs", "decode_coefs",
@@ -80,7 +88,7 @@ def encode_basis(B: np.ndarray, order: np.ndarray, preset: int = LZMA_PRESET) ->
     rows = B[:, order].transpose(0, 2, 1).reshape(3 * m, n)
     d = np.diff(rows, axis=1, prepend=0)
     _check_range(d, "basis")
-    return pack(byte_planes(zigzag(d)), preset)
+    return pack_symbols(byte_planes(zigzag(d)), preset)
 
 
 def decode_basis(data: bytes, m: int, n: int, order: np.ndarray) -> np.ndarray:
@@ -98,7 +106,7 @@ def encode_coefs(C: np.ndarray) -> bytes:
     C = np.asarray(C, dtype=np.int64)
     d = np.diff(C.T, axis=1, prepend=0)
     _check_range(d, "basis coefficients")
-    return pack(byte_planes(zigzag(d)))
+    return pack_symbols(byte_planes(zigzag(d)))
 
 
 def decode_coefs(data: bytes, f: int, m: int) -> np.ndarray:

@@ -3,10 +3,11 @@ error exceeds the encoder's threshold.
 
 A correction rounds each axis of the remaining error to a grid of ``step`` = `FIX_STEP` times the
 threshold tau, which leaves at most step * sqrt(3) / 2 = 0.95 tau: the coarsest grid that keeps the
-bound. Layout (int64 values, zigzag, 4 byte planes, lzma): the k per-frame counts, then the id
-deltas within each frame (ids ascending), then the x, y and z values of all corrections (three
-planes). With "previous-frame" prediction each value is coded against the same id's value in the
-previous frame when that id was corrected there too (the errors left by skinning drift slowly).
+bound. Layout (int64 values, zigzag, 4 byte planes, lzma with `packing.pack_symbols`): the k
+per-frame counts, then the id deltas within each frame (ids ascending), then the x, y and z values
+of all corrections (three planes). With "previous-frame" prediction each value is coded against
+the same id's value in the previous frame when that id was corrected there too (the errors left by
+skinning drift slowly).
 The manifest's ``stream.dt_fix`` holds step, threshold, domain ("texel": added before the vertex
 map, "vertex": after it) and prediction.
 """
@@ -17,7 +18,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from skingim.codec.packing import LZMA_PRESET, byte_planes, pack, unpack, unzigzag, zigzag
+from skingim.codec.packing import LZMA_PRESET, byte_planes, pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
 __all__ = ["FIX_STEP", "encode_corrections", "Corrections"]
@@ -47,7 +48,7 @@ def encode_corrections(per_frame: list, k: int, bound: int | None = None, preset
             res.append(v)
     vals = np.concatenate(res + [np.zeros((0, 3), np.int64)])
     body = np.concatenate([counts, ids, vals.T.ravel()])
-    return pack(byte_planes(zigzag(body)[None, :]), preset)
+    return pack_symbols(byte_planes(zigzag(body)[None, :]), preset)
 
 
 class Corrections:

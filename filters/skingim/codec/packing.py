@@ -25,12 +25,12 @@ def pack(data: bytes, preset: int = LZMA_PRESET) -> bytes:
     return lzma.compress(data, preset=preset)
 
 
-def pack_symbols(data: bytes) -> bytes:
+def pack_symbols(data: bytes, preset: int = LZMA_PRESET) -> bytes:
     """`pack` with lzma's literal context cut to the previous byte's top bit and no position bits
     (lc=1, lp=0, pb=0): for streams of small per-vertex symbols, whose bytes predict their
     neighbours little; `unpack` reads it like any other (the properties are in the stream)."""
     return lzma.compress(data, format=lzma.FORMAT_XZ, filters=[
-        {"id": lzma.FILTER_LZMA2, "preset": LZMA_PRESET, "lc": 1, "lp": 0, "pb": 0}])
+        {"id": lzma.FILTER_LZMA2, "preset": preset, "lc": 1, "lp": 0, "pb": 0}])
 
 
 def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:

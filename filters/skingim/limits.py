@@ -108,7 +108,7 @@ def _pose_header(m: dict, s: dict) -> None:
     if "order" in poses:
         _int(m, "stream.poses.order", 1, 2)
     method = poses.get("compression", "lzma")  # per segment (its header); checked when present
-    if poses.get("mode") not in ("quat16", "affine32") or method not in ("lzma", "zlib"):
+    if poses.get("mode") not in ("rotvec", "quat16", "affine32") or method not in ("lzma", "zlib"):
         raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
                           f"{poses.get('compression')!r}")
     if ("frames" in poses or "bones" in poses):  # a segmented stream's manifest has no frames here
@@ -231,7 +231,7 @@ def _poses_bound(s: dict, m: dict) -> tuple[str, int, bool]:
     ph = m.get("stream", {}).get("poses", {})
     mode = ph.get("mode") if isinstance(ph, dict) else None
     method = ph.get("compression") if isinstance(ph, dict) else None
-    per = {"quat16": 14, "affine32": 48}.get(mode)
+    per = {"rotvec": 28, "quat16": 14, "affine32": 48}.get(mode)  # rotvec: 24 a bone-frame + 4 a bone
     return ("zlib" if method == "zlib" else "lzma", (per or 48) * s["frames"] * s["bones"], per is not None)
 
 

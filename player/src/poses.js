@@ -1,7 +1,10 @@
-// Per-frame bone poses (skingim/poses.py decode_poses): "quat16" (quaternions and translations on a
-// `bits` grid, temporal prediction of order 1 or 2, high/low byte planes, lzma or zlib) and
-// "affine32" (float32 3x4 matrices, bit patterns differenced). The result is packed for the GPU:
-// per frame and bone 4 RGBA32F texels, rows [R | T] and the unit quaternion (w, x, y, z).
+// Per-frame bone poses (skingim/codec/poses.py decode_poses): "rotvec" (rotation vectors and
+// translations on a `bits` grid; temporal prediction of order 1 or 2, then each bone minus its
+// reference bone; zigzag residuals in 4 byte planes after the 2b uint16 references; lzma or zlib),
+// "quat16" (older files: quaternions and translations, temporal differences mod 2^16 as high/low
+// byte planes) and "affine32" (float32 3x4 matrices, bit patterns differenced). The result is
+// packed for the GPU: per frame and bone 4 RGBA32F texels, rows [R | T] and the unit quaternion
+// (w, x, y, z).
 
 import { unxz } from './bytes.js';
 import { FormatError } from './errors.js';
@@ -29,6 +32,45 @@ function undeltaPlanes(raw, k, c, order) {
   return D;
 }
 
+/** Rotation and translation integers of a "rotvec" stream: Float64Array(k * 6b), per frame the
+ * b rotation vectors then the b translations (3 each). */
+function rotvecInts(raw, k, b, order) {
+  const c = 6 * b, n = k * c;
+  if (raw.length !== 4 * b + 4 * n) throw new FormatError(`pose stream has ${raw.length} bytes, expected ${4 * b + 4 * n}`);
+  const ref = new Int32Array(2 * b);
+  for (let j = 0; j < 2 * b; j++) ref[j] = raw[2 * j] + 256 * raw[2 * j + 1] - 1;
+  const D = new Float64Array(n);
+  const p = 4 * b;
+  for (let i = 0; i < n; i++) {
+    const z = ((raw[p + i] * 256 + raw[p + n + i]) * 256 + raw[p + 2 * n + i]) * 256 + raw[p + 3 * n + i];
+    D[i] = z % 2 === 1 ? -(z + 1) / 2 : z / 2; // unzigzag
+  }
+  // references: bone j's residual plus its reference's (already added up, in depth order)
+  for (let g = 0; g < 2; g++) {
+    const r = ref.subarray(g * b, (g + 1) * b);
+    const depth = new Int32Array(b).fill(-1);
+    for (let j = 0; j < b; j++) {
+      if (r[j] < -1 || r[j] >= b) throw new FormatError(`pose stream references a bone outside 0..${b - 1}`);
+      if (r[j] < 0) depth[j] = 0;
+    }
+    const done = [];
+    for (let j = 0; j < b; j++) if (depth[j] === 0) done.push(j);
+    for (let level = 1; level <= b && done.length < b; level++) {
+      for (let j = 0; j < b; j++) if (depth[j] < 0 && depth[r[j]] === level - 1) { depth[j] = level; done.push(j); }
+    }
+    if (done.length < b) throw new FormatError('pose stream bone references form a cycle');
+    for (const j of done) {
+      if (r[j] < 0) continue;
+      for (let f = 0; f < k; f++) {
+        const o = f * c + g * 3 * b;
+        for (let a = 0; a < 3; a++) D[o + 3 * j + a] += D[o + 3 * r[j] + a];
+      }
+    }
+  }
+  for (let o = 0; o < order; o++) for (let i = c; i < n; i++) D[i] += D[i - c];
+  return D;
+}
+
 /** quat_to_matrix of a unit quaternion (w, x, y, z) -> row-major 9 values. */
 export function quatToMatrix(w, x, y, z) {
   return [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
@@ -51,6 +93,23 @@ export function quatFromMatrix(m) {
   return q.map((v) => v / n);
 }
 
+/** The translation quantizer of a rotvec or quat16 header: {tmax, lo, span}. */
+function translationGrid(header) {
+  const lo = header.t_lo, span = header.t_span;
+  if (!Array.isArray(lo) || !Array.isArray(span) || lo.length !== 3 || span.length !== 3) throw new FormatError('pose header translation range is malformed');
+  return { tmax: 2 ** +(header.bits ?? 16) - 1, lo, span };
+}
+
+/** Writes one bone's pose at out[o..o+16): rows [R | T] of the unit quaternion q and the coded
+ * translation U[t..t+3) (the moved center when cj is given: T = coded - R cj), then q. */
+function putPose(out, o, q, U, t, grid, cj) {
+  const R = quatToMatrix(...q);
+  const T = [0, 1, 2].map((a) => (U[t + a] / grid.tmax) * grid.span[a] + grid.lo[a]);
+  if (cj) for (let a = 0; a < 3; a++) T[a] -= R[3 * a] * cj[0] + R[3 * a + 1] * cj[1] + R[3 * a + 2] * cj[2];
+  for (let r = 0; r < 3; r++) { out.set(R.slice(3 * r, 3 * r + 3), o + 4 * r); out[o + 4 * r + 3] = T[r]; }
+  out.set(q, o + 12);
+}
+
 /** decode_poses -> {k, b, data: Float32Array(k * b * 16)} (the GPU layout described above). */
 export async function decodePoses(payload, header) {
   const { mode, compression } = header;
@@ -59,26 +118,31 @@ export async function decodePoses(payload, header) {
   const raw = await decompress(compression, payload);
   const out = new Float32Array(k * b * 16);
   const order = +(header.order ?? 1);
-  if (mode === 'quat16') {
+  if (mode === 'rotvec') {
+    const c = b * 6;
+    const U = rotvecInts(raw, k, b, order);
+    const step = 2 / (2 ** (+(header.bits ?? 16) - 1) - 1);
+    const grid = translationGrid(header), centers = header.centers;
+    for (let f = 0; f < k; f++) {
+      for (let j = 0; j < b; j++) {
+        const v = [0, 1, 2].map((a) => U[f * c + 3 * j + a] * step);
+        const t = Math.hypot(...v);
+        const h = t > 0 ? Math.sin(t / 2) / t : 0.5;
+        const w = Math.cos(t / 2), x = v[0] * h, y = v[1] * h, z = v[2] * h;
+        putPose(out, (f * b + j) * 16, [w, x, y, z], U, f * c + 3 * b + 3 * j, grid, centers && centers[j]);
+      }
+    }
+  } else if (mode === 'quat16') {
     const c = b * 7;
     const U = undeltaPlanes(raw, k, c, order);
-    const tmax = 2 ** +(header.bits ?? 16) - 1;
-    const lo = header.t_lo, span = header.t_span, centers = header.centers;
+    const grid = translationGrid(header), centers = header.centers;
     for (let f = 0; f < k; f++) {
       for (let j = 0; j < b; j++) {
         const qi = [0, 1, 2, 3].map((a) => { const v = U[f * c + 4 * j + a]; return v >= 32768 ? v - 65536 : v; });
         const n = Math.hypot(...qi);
         if (n === 0) throw new FormatError('pose stream holds a zero quaternion');
         const [w, x, y, z] = qi.map((v) => v / n);
-        const R = quatToMatrix(w, x, y, z);
-        const T = [0, 1, 2].map((a) => (U[f * c + 4 * b + 3 * j + a] / tmax) * span[a] + lo[a]);
-        if (centers) {
-          const cj = centers[j];
-          for (let a = 0; a < 3; a++) T[a] -= R[3 * a] * cj[0] + R[3 * a + 1] * cj[1] + R[3 * a + 2] * cj[2];
-        }
-        const o = (f * b + j) * 16;
-        for (let r = 0; r < 3; r++) { out.set(R.slice(3 * r, 3 * r + 3), o + 4 * r); out[o + 4 * r + 3] = T[r]; }
-        out.set([w, x, y, z], o + 12);
+        putPose(out, (f * b + j) * 16, [w, x, y, z], U, f * c + 4 * b + 3 * j, grid, centers && centers[j]);
       }
     }
   } else if (mode === 'affine32') {

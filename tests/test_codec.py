@@ -77,8 +77,8 @@ def test_poses_quantization_bound():
     T = rng.uniform(-3, 5, size=(20, 5, 3))
     payload, header = encode_poses(R, T)
     R2, T2, q2 = decode_poses(payload, header)
-    assert header["mode"] == "quat16"
-    assert np.abs(R2 - R).max() < 2e-4  # 16-bit quaternion components
+    assert header["mode"] == "rotvec"
+    assert np.abs(R2 - R).max() < np.sqrt(3) / 32767  # 16-bit rotation vectors
     assert np.abs(T2 - T).max() <= 8.0 / 65535 / 2 + 1e-12  # 16 bits over the range (span < 8)
     # general linear parts fall back to float32 affine
     payload, header = encode_poses(R * 1.5, T)

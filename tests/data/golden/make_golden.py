@@ -94,6 +94,8 @@ def member_cases() -> dict:
     R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s_, s_, c, 1.0
     T = np.stack([ang, -ang, ang * 2], axis=-1)
     pose_bytes, pose_header = poses.encode_poses(R, T, bits=12, centers=np.array([[0.5, 0, 0], [0, 1, 0]]))
+    quat_bytes, quat_header = poses.encode_poses(R, T, mode="quat16", bits=12,
+                                                 centers=np.array([[0.5, 0, 0], [0, 1, 0]]))
 
     def pose_close(decoded):
         pairs = zip(decoded[:2], (R, T), (2e-3, 1e-3), strict=True)
@@ -181,6 +183,9 @@ def member_cases() -> dict:
         # 12 bits: quaternion components within 1/4094, translations within span/8190 (the bounds of
         # skingim.codec.poses)
         "poses": (lambda: pose_bytes, lambda d: pose_close(poses.decode_poses(d, pose_header)), [True, True]),
+        # the coding of files written before rotvec, still decoded
+        "poses_quat16": (lambda: quat_bytes, lambda d: pose_close(poses.decode_poses(d, quat_header)),
+                         [True, True]),
     }
 
 

@@ -228,11 +228,14 @@ def _fix_bound(m: dict, k: int, vertices: int, texels: int) -> dict[str, tuple[s
 
 
 def _poses_bound(s: dict, m: dict) -> tuple[str, int, bool]:
+    from skingim.codec.poses import MODES, pose_stream_size
+
     ph = m.get("stream", {}).get("poses", {})
     mode = ph.get("mode") if isinstance(ph, dict) else None
     method = ph.get("compression") if isinstance(ph, dict) else None
-    per = {"rotvec": 28, "quat16": 14, "affine32": 48}.get(mode)  # rotvec: 24 a bone-frame + 4 a bone
-    return ("zlib" if method == "zlib" else "lzma", (per or 48) * s["frames"] * s["bones"], per is not None)
+    known = mode in MODES
+    size = pose_stream_size(mode if known else "affine32", s["frames"], s["bones"])
+    return ("zlib" if method == "zlib" else "lzma", size, known)
 
 
 def _vertex_bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:

@@ -51,7 +51,7 @@ from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, u
 from skingim.errors import FormatError, SkingimError
 from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 
-__all__ = ["encode_poses", "decode_poses", "pose_error_bound"]
+__all__ = ["encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size"]
 
 MODES = ("rotvec", "quat16", "affine32")
 
@@ -310,8 +310,8 @@ def encode_poses(R: np.ndarray, T: np.ndarray, mode: str | None = None, bits: in
     return payload, header
 
 
-def _raw_size(mode: str, k: int, b: int) -> int:
-    """Bytes of the uncompressed pose stream of k frames of b bones."""
+def pose_stream_size(mode: str, k: int, b: int) -> int:
+    """Bytes of the uncompressed pose stream of k frames of b bones (what the member expands to)."""
     return 4 * b + 24 * k * b if mode == "rotvec" else 2 * k * b * (7 if mode == "quat16" else 24)
 
 
@@ -332,7 +332,7 @@ def decode_poses(payload: bytes, header: dict) -> tuple[np.ndarray, np.ndarray, 
         raise FormatError(f"unknown pose mode {mode!r}")
     if order not in (1, 2):
         raise FormatError(f"pose header order is {order}, expected 1 or 2")
-    raw = _decompress(method, payload, _raw_size(mode, k, b))
+    raw = _decompress(method, payload, pose_stream_size(mode, k, b))
     if mode == "rotvec":
         ri, ti = _rotvec_decode(raw, k, b, order)
         qmax = (1 << (int(header.get("bits", 16)) - 1)) - 1

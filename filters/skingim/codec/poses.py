@@ -16,7 +16,7 @@ Coding "rotvec" (what the encoder writes for rigid bones):
   extrapolation of the two previous ones) and then, optionally, spatial: the temporal residual of
   bone j minus that of a reference bone ref_j (the one whose motion bone j follows most closely;
   rotations and translations have their own references, chosen by a minimum spanning tree over the
-  residual costs, so the references form a forest);
+  residual costs, so the references form a forest; searched up to `REFERENCE_BONES` bones);
 * the residuals zigzag-mapped (small magnitudes of either sign -> small unsigned numbers) and split
   into 4 byte planes (`skingim.codec.packing.byte_planes`), after the references
   (2 * b little-endian uint16: ref_j + 1, 0 = none); lzma or zlib, the smaller of the
@@ -54,6 +54,7 @@ from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 __all__ = ["encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size"]
 
 MODES = ("rotvec", "quat16", "affine32")
+REFERENCE_BONES = 1024  # rotvec: reference bones are searched (cost b^2 k) up to this many bones
 
 
 def _compress(planes: bytes) -> tuple[str, bytes]:
@@ -287,8 +288,9 @@ def encode_poses(R: np.ndarray, T: np.ndarray, mode: str | None = None, bits: in
         v = _rotation_vectors(_continuous_quaternions(R))
         ri = np.rint(v * (qmax / 2.0)).astype(np.int64)
         ti = _translation_ints(R, T, centers, int(bits), header)
+        spatials = (False, True) if b <= REFERENCE_BONES else (False,)
         streams = [((order, spatial), _rotvec_stream(ri, ti, order, spatial))
-                   for order in (1, 2) for spatial in (False, True)]
+                   for order in (1, 2) for spatial in spatials]
     elif mode == "quat16":
         header["bits"] = int(bits)
         q = _continuous_quaternions(R)

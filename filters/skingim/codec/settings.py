@@ -195,7 +195,7 @@ class EncodeSettings:
         "percent", 0, 100, off=0)
     pose_bits: int | None = _opt(
         None, "Pose bits",
-        "bits per quantized quaternion component and translation; 0: automatic (12 with the geometry "
+        "bits per quantized rotation-vector component and translation; 0: automatic (12 with the geometry "
         "image; on the vertices, from the correction threshold: `vertex_bits`)", "int", 8, 16, off=0,
         advanced=True)
     weight_threshold: float = _opt(0.0, "Weight threshold",

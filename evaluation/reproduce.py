@@ -77,7 +77,9 @@ RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
 PCA_COMPONENTS = (8, 12, 16, 24, 32, 48, 64, 96)
 PCA_BITS = (8, 9, 10, 11, 12, 13, 14)
 PCA_POINTS = 8  # envelope points measured with the Hausdorff distance; bump EVAL_VERSION["pca"] on a change
-FIG5 = {"dataset": "horse_gallop", "width": 128}
+# Figure 5 at the codec's defaults (48 bones, where the DT does little) and at the paper's setting:
+# few bones and the DT video on (`dt="on"`), where skinning leaves the DT something to do
+FIG5 = {"dataset": "horse_gallop", "width": 128, "few_bones": 8}
 FIG4 = {"dataset": "horse_gallop", "frame": 10, "widths": (64, 128, 256)}
 
 # the code each job kind depends on (changes to any of these files invalidate its cache entries)
@@ -271,7 +273,7 @@ def job_decomp(dataset: str, frames: int | None = None, bones: int | None = None
 def job_ours(dataset: str, frames: int | None = None, width: int | None = None, codec: str | None = None,
              quality: int | None = None, connectivity: str = "gim", corrections: bool = True,
              all_frames: bool = False, skinning_only: bool = False, keep_frame: int | None = None,
-             target_error: float | None = None) -> dict:
+             target_error: float | None = None, bones: int | None = None, dt: str | None = None) -> dict:
     from skingim.container import ContainerReader
     from skingim.decoder import Decoder
     from skingim.encoder import encode_animation
@@ -282,9 +284,12 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
     if a.skeleton is None:
         # the encoder's own choice for a skeleton it decomposes itself: LBS (its "auto" would pick ORCS
         # for a skeleton passed in, meant for authored rigs)
-        dec = cached("decomp", {"dataset": dataset, "frames": frames})["decomposition"]
+        dp = {"dataset": dataset, "frames": frames, **({"bones": bones} if bones is not None else {})}
+        dec = cached("decomp", dp)["decomposition"]
         kw["skeleton"] = dec.to_skeleton()
         kw["skinning"] = "lbs"
+    if dt is not None:
+        kw["dt"] = dt
     if codec is not None:
         kw["codec"] = codec
     if quality is not None:
@@ -441,6 +446,10 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
             if ds == FIG4["dataset"] and w in FIG4["widths"]:
                 extra["keep_frame"] = FIG4["frame"]
             p2.append(("ours", {**base, "width": w, **extra}))
+        if ds == FIG5["dataset"]:  # Figure 5 at the paper's setting
+            p1.append(("decomp", {**base, "bones": FIG5["few_bones"]}))
+            p2.append(("ours", {**base, "width": FIG5["width"], "bones": FIG5["few_bones"], "dt": "on",
+                                "all_frames": True, "skinning_only": True}))
         if full:
             p2.append(("ours", {**base, "width": 128, "codec": "mpeg4", "corrections": False}))
             p2.append(("ours", {**base, "width": 256, "codec": "mpeg4", "corrections": False}))

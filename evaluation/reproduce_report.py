@@ -52,9 +52,11 @@ def _ours_row(ds, params, res, anim) -> dict:
     k, n = anim.P.shape[:2]
     ply = ply_frame_bytes(n, anim.n_faces)
     hd = R.summarize_hd(anim, res["hd"])
-    default = (params.get("codec") is None and params.get("quality") is None
+    default = (params.get("codec") is None and params.get("quality") is None and params.get("bones") is None
                and params.get("connectivity", "gim") == "gim" and params.get("corrections", True))
-    if params.get("target_error") is not None:
+    if params.get("bones") is not None:
+        group = f"ours: {params['bones']} bones, DT on (paper setting, W={params.get('width')})"
+    elif params.get("target_error") is not None:
         group = OURS_CURVES[params.get("connectivity", "gim")]
     elif default:
         group = "ours: gim mesh (width)"
@@ -104,7 +106,8 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
                 b = res["summary"]["bytes_total"] - res["bytes_dt"]
                 r = _ours_row(ds, p, res, anim)
                 r.update(R.summarize_hd(anim, res["hd_skin"]))
-                r.update({"group": "ours: skinning only, no DT (W=128)", "label": "no DT",
+                few = f"{p['bones']} bones, " if p.get("bones") is not None else ""
+                r.update({"group": f"ours: {few}skinning only, no DT (W={p.get('width')})", "label": "no DT",
                           "bpvf": 8.0 * b / (anim.n_vertices * anim.n_frames), "total_bytes": b,
                           "ratio_vs_ply": compression_ratio(ply_frame_bytes(anim.n_vertices, anim.n_faces)
                                                             * anim.n_frames, b)})
@@ -270,13 +273,15 @@ def fig4(out: Path, raw, frames) -> str | None:
     return "fig4_renders.png"
 
 
-def fig5(out: Path, raw, frames) -> tuple[str, dict] | None:
+def fig5(out: Path, raw, frames, bones: int | None = None) -> tuple[str, dict] | None:
+    """Figure 5 of the job at the codec's defaults (bones None) or at `bones` bones with the DT on."""
     from skingim.metrics import ply_frame_bytes
 
     ds, w = R.FIG5["dataset"], R.FIG5["width"]
     for (kind, pj), res in raw.items():
         p = json.loads(pj)
-        if kind == "ours" and p["dataset"] == ds and p.get("width") == w and "hd_skin" in res:
+        if (kind == "ours" and p["dataset"] == ds and p.get("width") == w and "hd_skin" in res
+                and p.get("bones") == bones):
             break
     else:
         return None
@@ -288,21 +293,24 @@ def fig5(out: Path, raw, frames) -> tuple[str, dict] | None:
             "ratio_stream_skin": ply / ((s["bytes_stream"] - res["bytes_dt"]) / k),
             "mean_dt": float(np.mean(res["hd"]["mean_pct"])),
             "mean_skin": float(np.mean(res["hd_skin"]["mean_pct"])),
-            "width": s["width"], "height": s["height"], "dataset": ds, "frames": k}
+            "width": s["width"], "height": s["height"], "dataset": ds, "frames": k, "bones": s["bones"],
+            "dt": bool(s["dt"])}
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.4), dpi=100)
     ax.plot(res["hd_skin"]["frame"], res["hd_skin"]["mean_pct"], label="skinning only (no DT)")
     ax.plot(res["hd"]["frame"], res["hd"]["mean_pct"], label="skinning + DT")
     ax.set_xlabel("frame")
     ax.set_ylabel("mean HD [% of bbox diagonal]")
-    ax.set_title(f"{ds}, W={s['width']} x {s['height']}: stream ratio {info['ratio_stream_skin']:.0f}:1 "
-                 f"without DT, {info['ratio_stream_dt']:.0f}:1 with DT", fontsize=9)
+    ax.set_title(f"{ds}, {s['bones']} bones, W={s['width']} x {s['height']}: stream ratio "
+                 f"{info['ratio_stream_skin']:.0f}:1 without DT, {info['ratio_stream_dt']:.0f}:1 with DT",
+                 fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "fig5_dt.png")
+    name = "fig5_dt.png" if bones is None else f"fig5_dt_{bones}bones.png"
+    fig.savefig(out / name)
     plt.close(fig)
-    return "fig5_dt.png", info
+    return name, info
 
 
 def rd_figure(out: Path, rows, ds) -> str | None:
@@ -445,11 +453,17 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
         md.append("## Figure 4: one frame, flat shaded (evaluation/render.py, headless)\n")
         md.append(f"{R.FIG4['dataset']} frame {R.FIG4['frame']}, widths {R.FIG4['widths']} and the "
                   f"original; bottom row: detail of the head.\n\n![fig4]({f4})\n")
-    f5 = fig5(out, raw, frames)
-    if f5:
+    heads = {None: "the codec's defaults (the DT video where it pays)",
+             R.FIG5.get("few_bones"): "the paper's setting (few bones, the DT video on)"}
+    for bones, head in heads.items():
+        f5 = fig5(out, raw, frames, bones)
+        if not f5:
+            continue
         name, info = f5
-        md.append("## Figure 5: the differential texture\n")
-        md.append(f"{info['dataset']}, W = {info['width']} x {info['height']}, all {info['frames']} frames: "
+        if bones is None:
+            md.append("## Figure 5: the differential texture\n")
+        md.append(f"At {head}: {info['dataset']}, {info['bones']} bones, W = {info['width']} x "
+                  f"{info['height']}, all {info['frames']} frames, DT video {'on' if info['dt'] else 'off'}: "
                   f"average mean HD {info['mean_skin']:.4f} % with skinning only, {info['mean_dt']:.4f} % "
                   f"with the DT ({info['mean_skin'] / info['mean_dt']:.2f}x lower); stream compression ratio "
                   f"{info['ratio_stream_skin']:.0f}:1 without the DT and {info['ratio_stream_dt']:.0f}:1 "

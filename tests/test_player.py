@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import rewrite_container
+
 pytestmark = pytest.mark.player
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -367,15 +369,7 @@ def test_broken_file_shows_a_message(browser, encoded, tmp_path, damage, expect)
 def _rewrite(src, dst, replace: dict):
     """Copy a container with some rest members replaced (valid checksums and digests: only the
     member's content is wrong)."""
-    from skingim.container import ContainerReader, ContainerWriter
-
-    with ContainerReader(src) as r, ContainerWriter(dst, r.manifest) as w:
-        for name in r.manifest["members"]:
-            w.add(name, replace.get(name, r.read(name)))
-        for sg in r.segments:
-            w.begin_segment(sg.first, sg.frames)
-            for name in r.segment(sg.index):
-                w.add(name, r.read(name), "stream")
+    rewrite_container(src, dst, replace)
 
 
 @needs_browser

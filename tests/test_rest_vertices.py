@@ -22,6 +22,7 @@ from skingim.codec.vertex_weights import quantize_vertex_weights
 from skingim.container import ContainerReader
 from skingim.errors import FormatError, SkingimError
 
+from tests.conftest import rewrite_container
 from tests.test_golden import GOLDEN, make_golden
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -256,7 +257,6 @@ def test_files_in_the_first_layouts_still_decode(tmp_path, datasets):
     "draco", no "weights"), as files written before the current layouts: the same frames."""
     from skingim.codec.rest_mesh import encode_rest_mesh
     from skingim.codec.vertex_weights import LAYOUTS, encode_vertex_weights
-    from skingim.container import ContainerWriter
 
     name = "elastic_cow_30_default"
     src = GOLDEN / f"{name}.sgim"
@@ -269,13 +269,9 @@ def test_files_in_the_first_layouts_still_decode(tmp_path, datasets):
     o["mesh"] = "draco"
     old = tmp_path / "old.sgim"
     replace = {"mesh": mesh, "weights": encode_vertex_weights(idx, q, order, b, bits, LAYOUTS[None])}
-    with ContainerReader(src) as r, ContainerWriter(old, {**r.manifest, "original": o}) as w:
-        for member in r.manifest["members"]:
-            w.add(member, replace.get(member, r.read(member)))
-        for sg in r.segments:
-            w.begin_segment(sg.first, sg.frames)
-            for member in r.segment(sg.index):
-                w.add(member, r.read(member), "stream")
+    with ContainerReader(src) as r:
+        manifest = {**r.manifest, "original": o}
+    rewrite_container(src, old, replace, manifest)
     with Decoder(src) as d1, Decoder(old) as d0:
         assert d0.header.original.mesh == "draco" and d0.header.original.weights is None
         assert d1.header.original.mesh == "draco-order" and d1.header.original.weights == "previous-vertex"

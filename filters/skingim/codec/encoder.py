@@ -1,16 +1,19 @@
 """Encoder: mesh animation -> `.sgim` (skinning + differential texture video).
 
-`encode_animation` validates the settings, runs the three stages - `stages.skeleton` (read or
-fit the skeleton), `stages.rest` (geometry image, skinning maps, centers, vertex map) and
-`stages.stream` (poses, DT video, corrections) - and writes the manifest and the members into a
-container (`skingim.container`, written atomically). The members' byte layouts are in the member
-modules of `skingim.codec`; the manifest in `skingim.codec.manifest`.
+`encode_animation` validates the settings, runs the stages - `stages.skeleton` (read or fit the
+skeleton), `stages.rest` (the rest mesh and weights on the input's vertices, or the geometry image,
+skinning maps, centers and vertex map), `stages.basis` (rest domain "vertices": the residual basis,
+fitted on sampled segments, when it makes the file smaller) and `stages.stream` (poses, basis
+coefficients, DT video, corrections) - and writes the manifest and the members into a container
+(`skingim.container`, written atomically). The members' byte layouts are in the member modules of
+`skingim.codec`; the manifest in `skingim.codec.manifest`.
 
 Memory does not grow with the frame count: the stream stage reads the frames one segment at a time
 (from an array, or from the `FrameSource` of `load_animation(..., lazy=True)`), the decomposition
 fits its weights on sampled frames and every frame's transforms in its segment. `encode_stream`
 takes the frames from any iterable (a simulation, a capture) whose length is not known in advance:
-the rest package is fixed from its first frames, or from a given skeleton and rest pose.
+the rest package (and the residual basis) is fixed from its first frames, or from a given skeleton
+and rest pose.
 """
 
 from __future__ import annotations

@@ -164,19 +164,17 @@ def train_basis(P, bounds: list, s, box, sk, rest, V: np.ndarray, k_total: int,
                 report) -> tuple[ResidualBasis | None, dict]:
     """Fit the residual basis on the training segments of P (an array or a FrameSource).
 
-    Returns (the basis or None, {first frame: `coded_poses` result} of the segments fitted, for the
-    stream stage to reuse)."""
-    from skingim.codec.stages.stream import SegmentResiduals, bone_centers, coded_poses
+    Returns (the basis or None, {first frame: `coded_segment` result} of the segments coded, their
+    poses and residuals for the stream stage to reuse; at most the training budget)."""
+    from skingim.codec.stages.stream import coded_segment, pose_coding
 
     chosen = training_segments(bounds, len(V))
-    bone_c = bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
-    bits = s.resolved_pose_bits(True)
+    coding = pose_coding(s, sk, V, True)
     cache, res = {}, []
     for i, (a, b) in enumerate(chosen):
-        block = np.asarray(P[a:b], dtype=np.float64)
-        cache[a] = coded_poses(sk, a, block, bits, bone_c)
-        seg = SegmentResiduals(block, rest, *cache[a][2])
-        res.extend(seg.residual(j) for j in range(len(block)))
+        cache[a] = coded_segment(sk, rest, a, np.asarray(P[a:b], dtype=np.float64), coding)
+        seg = cache[a][2]
+        res.extend(seg.residual(j) for j in range(b - a))
         report(i + 1, len(chosen), "residual basis")
     basis = fit_basis(np.stack(res), rest.order, box.tau, box.diag, k_total, s.basis_components)
     return basis, cache

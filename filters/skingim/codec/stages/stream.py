@@ -27,7 +27,9 @@ positions) blocks, e.g. `skingim.io.frames.frame_blocks`), fits the segment's po
 (`SkeletonStage.poses`), and codes every candidate of the quality search on that segment before the
 next is read; the coded members go to a temporary file per candidate (`_Spool`) and the losers'
 files are dropped at the end. What it holds is one segment's frames and residuals, and the per-frame
-DT scales; the frame count is not known in advance (open-ended input, `encode_stream`).
+DT scales, plus the segments the basis training coded (`pose_cache`, at most its budget of
+vertex-frames, each dropped once reached); the frame count is not known in advance (open-ended
+input, `encode_stream`).
 
 ``target_error`` also picks the video quality: five qualities across the codec's range are encoded
 with their corrections and the one with the fewest bytes wins. With ``dt="auto"`` and corrections,
@@ -51,8 +53,8 @@ from skingim.codec.stages.rest import Box, RestStage
 from skingim.errors import SkingimError
 from skingim.video import CODECS, decode_video, encode_video, fill_invalid
 
-__all__ = ["SegmentResiduals", "StreamSegment", "StreamStage", "coded_poses", "segment_bounds",
-           "stream_stage"]
+__all__ = ["SegmentResiduals", "StreamSegment", "StreamStage", "coded_segment", "pose_coding",
+           "segment_bounds", "stream_stage"]
 
 SEARCH_POINTS = (0.3, 0.5, 0.7, 0.85, 1.0)  # target error: qualities tried, fractions of the codec's range
 COMMON_POSE_KEYS = ("mode", "bits", "bones", "centers")  # pose header fields the same in every segment
@@ -232,14 +234,23 @@ def _vertex_stream(seg: SegmentResiduals, box: Box, basis) -> tuple[bytes | None
     return coefs, encode_corrections(out, k, seg.P.shape[1])
 
 
-def coded_poses(sk, a: int, P: np.ndarray, bits: int, centers: np.ndarray, cache: dict | None = None):
-    """(pose bytes, header, (R, T, q) decoded) of the segment starting at frame a: fitted and coded
-    (or taken from `cache`, filled by the basis training)."""
+def pose_coding(s: EncodeSettings, sk, V: np.ndarray, vertex_domain: bool) -> tuple[int, np.ndarray]:
+    """(bits, bone centers) every segment's poses are coded with (the basis training and the stream
+    stage code alike, so the stream stage can reuse the training's segments)."""
+    return s.resolved_pose_bits(vertex_domain), bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
+
+
+def coded_segment(sk, rest: RestStage, a: int, P: np.ndarray, coding: tuple[int, np.ndarray],
+                  cache: dict | None = None) -> tuple[bytes, dict, SegmentResiduals]:
+    """(pose bytes, header, residuals over the decoded poses) of the segment starting at frame a:
+    fitted and coded with `coding` (`pose_coding`), or taken from `cache` (filled by the basis
+    training, its residuals already computed)."""
     if cache is not None and a in cache:
         return cache.pop(a)
     R, T = sk.poses(a, P)
+    bits, centers = coding
     pose_bytes, header = encode_poses(R, T, bits=bits, centers=centers)
-    return pose_bytes, header, decode_poses(pose_bytes, header)
+    return pose_bytes, header, SegmentResiduals(P, rest, *decode_poses(pose_bytes, header))
 
 
 def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
@@ -268,13 +279,12 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
     fps : playback rate of the video
     total : frame count when known (progress only)
     basis : ResidualBasis (rest domain "vertices") or None
-    pose_cache : {first frame: `coded_poses` result} of segments already fitted (the basis training)
+    pose_cache : {first frame: `coded_segment` result} of segments already coded (the basis training)
     """
     t0 = time.perf_counter()
     vertices = rest.domain == "vertices"  # skinning plus corrections, no video
     cands = [(False, None)] if vertices else _candidates(s, box)
-    bone_c = bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
-    pose_bits = s.resolved_pose_bits(vertices)
+    coding = pose_coding(s, sk, V, vertices)
     spools = {c: _Spool() for c in cands}
     segs = {c: [] for c in cands}
     nbytes = dict.fromkeys(cands, 0)
@@ -283,8 +293,7 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
         for a, P in frames:
             if a != k:
                 raise ValueError(f"segment starts at frame {a}, expected {k}")
-            pose_bytes, header, decoded = coded_poses(sk, a, P, pose_bits, bone_c, pose_cache)
-            seg = SegmentResiduals(P, rest, *decoded)
+            pose_bytes, header, seg = coded_segment(sk, rest, a, P, coding, pose_cache)
             seg_scales = {}  # use_dt -> the segment's DT scales (the same for every quality)
             for use_dt, q in cands:
                 sp = spools[(use_dt, q)]

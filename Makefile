@@ -8,10 +8,10 @@ export SKINGIM_DATASETS ?= $(SHARED)
 .PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
-# browser of the player tests and the X tools of the GUI smoke test (xvfb-run, xauth, xdotool,
-# xwininfo from x11-utils, xwd from x11-apps)
+# browser of the player tests, node for the player's pose decoder test (tests/test_poses.py) and the
+# X tools of the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
-	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver \
+	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs \
 	xvfb xauth xdotool x11-utils x11-apps
 
 setup: system-deps

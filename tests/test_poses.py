@@ -155,6 +155,9 @@ def test_malformed_references_and_headers_are_refused():
         decode_poses(payload, dict(h, order=3))
     with pytest.raises(FormatError, match="translation range"):
         decode_poses(payload, {key: v for key, v in h.items() if key != "t_span"})
+    for bits in (1, 7, 17):  # 1 bit: a rotation grid of no step (a division by zero before)
+        with pytest.raises(FormatError, match="bits"):
+            decode_poses(payload, dict(h, bits=bits))
 
 
 def test_player_decoder_matches_python(cow_poses, tmp_path):

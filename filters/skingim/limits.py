@@ -100,15 +100,17 @@ def _int(m: dict, path: str, lo: int, hi: int, what: str | None = None) -> int:
 
 def _pose_header(m: dict, s: dict) -> None:
     """The manifest's common pose fields, checked (s gains pose_bits)."""
+    from skingim.codec.poses import BITS, MODES
+
     poses = m.get("stream", {}).get("poses", {})
     if not isinstance(poses, dict):
         raise FormatError("manifest stream.poses is not an object")
     if "bits" in poses:
-        s["pose_bits"] = _int(m, "stream.poses.bits", 1, 16)
+        s["pose_bits"] = _int(m, "stream.poses.bits", *BITS)
     if "order" in poses:
         _int(m, "stream.poses.order", 1, 2)
     method = poses.get("compression", "lzma")  # per segment (its header); checked when present
-    if poses.get("mode") not in ("rotvec", "quat16", "affine32") or method not in ("lzma", "zlib"):
+    if poses.get("mode") not in MODES or method not in ("lzma", "zlib"):
         raise FormatError(f"manifest stream.poses: unknown mode {poses.get('mode')!r} or compression "
                           f"{poses.get('compression')!r}")
     if ("frames" in poses or "bones" in poses):  # a segmented stream's manifest has no frames here

@@ -115,13 +115,15 @@ export async function decodePoses(payload, header) {
   const { mode, compression } = header;
   const k = +header.frames, b = +header.bones;
   if (!mode || !compression || !(k >= 0) || !(b >= 0)) throw new FormatError('pose header is malformed');
+  const bits = +(header.bits ?? 16);
+  if (!(bits >= 8 && bits <= 16)) throw new FormatError(`pose header bits is ${header.bits}, expected 8 to 16`);
   const raw = await decompress(compression, payload);
   const out = new Float32Array(k * b * 16);
   const order = +(header.order ?? 1);
   if (mode === 'rotvec') {
     const c = b * 6;
     const U = rotvecInts(raw, k, b, order);
-    const step = 2 / (2 ** (+(header.bits ?? 16) - 1) - 1);
+    const step = 2 / (2 ** (bits - 1) - 1);
     const grid = translationGrid(header), centers = header.centers;
     for (let f = 0; f < k; f++) {
       for (let j = 0; j < b; j++) {

@@ -51,9 +51,10 @@ from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, u
 from skingim.errors import FormatError, SkingimError
 from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 
-__all__ = ["encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size"]
+__all__ = ["BITS", "MODES", "encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size"]
 
 MODES = ("rotvec", "quat16", "affine32")
+BITS = (8, 16)  # bits per quantized rotation and translation component, rotvec and quat16
 REFERENCE_BONES = 1024  # rotvec: reference bones are searched (cost b^2 k) up to this many bones
 
 
@@ -280,8 +281,8 @@ def encode_poses(R: np.ndarray, T: np.ndarray, mode: str | None = None, bits: in
     if mode not in MODES:
         raise SkingimError(f"unknown pose mode {mode!r}; expected one of {', '.join(MODES)}")
     header = {"mode": mode, "frames": int(k), "bones": int(b)}
-    if not 8 <= int(bits) <= 16:
-        raise SkingimError(f"pose bits must be 8 to 16, got {bits}")
+    if not BITS[0] <= int(bits) <= BITS[1]:
+        raise SkingimError(f"pose bits must be {BITS[0]} to {BITS[1]}, got {bits}")
     qmax = (1 << (int(bits) - 1)) - 1
     if mode == "rotvec":
         header["bits"] = int(bits)
@@ -328,16 +329,19 @@ def decode_poses(payload: bytes, header: dict) -> tuple[np.ndarray, np.ndarray, 
         mode, k, b = header["mode"], int(header["frames"]), int(header["bones"])
         method = header["compression"]
         order = int(header.get("order", 1))
+        bits = int(header.get("bits", 16))
     except (KeyError, TypeError, ValueError) as exc:
         raise FormatError(f"pose header is malformed: {exc}") from None
     if mode not in MODES:
         raise FormatError(f"unknown pose mode {mode!r}")
+    if not BITS[0] <= bits <= BITS[1]:  # the encoder's range (and a grid of at least one step)
+        raise FormatError(f"pose header bits is {bits}, expected {BITS[0]} to {BITS[1]}")
     if order not in (1, 2):
         raise FormatError(f"pose header order is {order}, expected 1 or 2")
     raw = _decompress(method, payload, pose_stream_size(mode, k, b))
     if mode == "rotvec":
         ri, ti = _rotvec_decode(raw, k, b, order)
-        qmax = (1 << (int(header.get("bits", 16)) - 1)) - 1
+        qmax = (1 << (bits - 1)) - 1
         q = _quaternions_of(ri.astype(np.float64) * (2.0 / qmax))
         R = quat_to_matrix(q)
         return R, _translations_of(ti, R, header), q

@@ -37,6 +37,16 @@ def test_reencode_is_byte_identical(name, datasets, tmp_path):
     assert data == golden
 
 
+@pytest.mark.parametrize("name", list(make_golden.CASES))
+def test_golden_files_decode_to_the_committed_frames(name):
+    """Every golden file decodes to the same float32 frames (pinned by digest in frames.json) on
+    every machine: the decoder's output does not depend on the BLAS kernel (docs/format.md)."""
+    import json
+
+    digests = json.loads((GOLDEN / "frames.json").read_text())
+    assert make_golden.frames_digest(GOLDEN / f"{name}.sgim") == digests[name]
+
+
 @pytest.mark.slow
 def test_encoding_twice_gives_the_same_bytes(datasets, tmp_path):
     """The encoder is deterministic (the premise of the golden files)."""

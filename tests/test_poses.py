@@ -55,8 +55,11 @@ def expected_ints(R, T, bits, c):
     theta = 2 * np.arctan2(n, q[..., 0])
     v = q[..., 1:] * (theta / np.where(n > 0, n, 1))[..., None]
     M = T + np.einsum("kjab,jb->kja", R, c)
-    lo, hi = M.min(axis=(0, 1)), M.max(axis=(0, 1))
-    return np.rint(v * qmax / 2).astype(np.int64), np.rint((M - lo) / (hi - lo) * tmax).astype(np.int64)
+    f32 = np.vectorize(lambda x: float(str(np.float32(x))))  # the range as float32 decimals
+    lo = f32(M.min(axis=(0, 1)))
+    span = f32(M.max(axis=(0, 1)) - lo)
+    return (np.rint(v * qmax / 2).astype(np.int64),
+            np.clip(np.rint((M - lo) / span * tmax), 0, tmax).astype(np.int64))
 
 
 def raw_stream(payload, header):

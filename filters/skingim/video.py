@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -339,7 +340,7 @@ def _pyav_setup(spec: CodecSpec, quality: int, lossless: bool) -> tuple[str, int
         opts["x265-params"] = ":".join(params)
     elif spec.encoder == "libsvtav1":
         opts["crf"] = str(quality)
-        opts["svtav1-params"] = "lp=2"
+        opts["svtav1-params"] = "lp=2" + _svtav1_extra()
     elif spec.encoder == "libvpx-vp9":
         if lossless:
             opts["lossless"] = "1"
@@ -591,3 +592,10 @@ def _decode_opencv(data, spec: CodecSpec, H: int, W: int) -> Iterator[np.ndarray
             cap.release()
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _svtav1_extra() -> str:
+    """Extra SVT-AV1 parameters from the environment (``SKINGIM_SVTAV1_ASM``: the instruction-set
+    level, e.g. ``sse2``, ``avx2``; used to check that the stream does not depend on it)."""
+    asm = os.environ.get("SKINGIM_SVTAV1_ASM", "")
+    return f":asm={asm}" if re.fullmatch(r"[a-z0-9_]{1,12}", asm) else ""

@@ -19,12 +19,14 @@ and rest pose.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import json
 import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from skingim.animation import Animation
 from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video, segment_member
@@ -46,6 +48,25 @@ __all__ = ["COMMON_POSE_KEYS", "STREAM_FIRST_FRAMES", "encode_animation", "encod
 STREAM_FIRST_FRAMES = 100  # encode_stream: frames the rest package and the decomposition are fitted on
 
 
+def one_thread(fn):
+    """Run `fn` with BLAS and OpenMP pools limited to one thread.
+
+    A multi-threaded BLAS splits some reductions (gemv, dot, the LAPACK factorizations built on
+    them) by its thread count, so the decomposition's weights and poses, and with them the file,
+    changed with the thread count (a 162-vertex sphere: 6,314 bytes on one thread, 6,328 on two) and
+    with the runner (Dask workers start with one BLAS thread). On one thread the bytes are the same
+    under any thread setting; on 2 cores it was also faster (horse_gallop 39 s against 70 s).
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@one_thread
 def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
                      decompose_params=None, **options) -> dict:
     """Encode an animation into a `.sgim` file.
@@ -88,6 +109,7 @@ def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: Res
     return train_basis(anim.P, bounds, s, box, sk, rest, anim.rest_pose, k_total, report)
 
 
+@one_thread
 def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = None, progress=None, *,
                   fps: float = 30.0, first_frames: int = STREAM_FIRST_FRAMES, rest=None, name: str = "",
                   decompose_params=None, **options) -> dict:

@@ -14,10 +14,24 @@ import numpy as np
 
 from skingim.errors import FormatError
 
-__all__ = ["LZMA_PRESET", "pack", "pack_symbols", "unpack", "zigzag", "unzigzag", "byte_planes",
+__all__ = ["LZMA_PRESET", "portable", "pack", "pack_symbols", "unpack", "zigzag", "unzigzag", "byte_planes",
            "from_byte_planes"]
 
 LZMA_PRESET = 9 | lzma.PRESET_EXTREME
+
+
+def portable(x) -> list[float] | float:
+    """`x` (a float or an array) as the shortest decimals that round-trip through float32.
+
+    Floats that the encoder writes into a header or the manifest (ranges, scales) come from float64
+    arithmetic whose last bits depend on the BLAS kernel (the CPU) and on its thread count; rounded
+    to float32 they are the same on every machine unless a value falls within a few float64 ulps of
+    a float32 rounding boundary (about 1 in 10^8). The encoder then quantizes with the rounded
+    values, which the decoder reads back exactly (9 significant digits at most in the JSON).
+    """
+    a = np.asarray(x, dtype=np.float64)
+    out = [float(str(v)) for v in a.astype(np.float32).ravel()]
+    return out[0] if a.ndim == 0 else np.reshape(out, a.shape).tolist()
 
 
 def pack(data: bytes, preset: int = LZMA_PRESET) -> bytes:

@@ -47,7 +47,7 @@ import zlib
 
 import numpy as np
 
-from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, unzigzag, zigzag
+from skingim.codec.packing import byte_planes, from_byte_planes, pack, portable, unpack, unzigzag, zigzag
 from skingim.errors import FormatError, SkingimError
 from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 
@@ -147,8 +147,10 @@ def _translation_ints(R, T, centers, bits: int, header: dict) -> np.ndarray:
         header["centers"] = c.tolist()
     lo = T.min(axis=(0, 1))
     hi = T.max(axis=(0, 1))
-    span = np.where(hi - lo > 0, hi - lo, 1.0)
-    header.update(t_lo=[float(x) for x in lo], t_span=[float(x) for x in span])
+    # the range as float32 decimals: the same header on every machine (`packing.portable`)
+    lo = np.asarray(portable(lo))
+    span = np.asarray(portable(np.where(hi - lo > 0, hi - lo, 1.0)))
+    header.update(t_lo=lo.tolist(), t_span=span.tolist())
     return np.clip(np.rint((T - lo) / span * tmax), 0, tmax).astype(np.int64)
 
 

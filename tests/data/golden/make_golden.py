@@ -52,6 +52,20 @@ def encode_case(datasets: Path, name: str, out: Path) -> None:
     encode_animation(load_case(datasets, name), out, **CASES[name][2])
 
 
+def frames_digest(path: Path) -> str:
+    """SHA-256 of the frames a file decodes to, as the float32 that `skingim decode` writes."""
+    import hashlib
+
+    import numpy as np
+    from skingim.codec.decoder import Decoder
+
+    sha = hashlib.sha256()
+    with Decoder(path) as d:
+        for X in d.frames():
+            sha.update(np.ascontiguousarray(X, dtype=np.float32).tobytes())
+    return sha.hexdigest()
+
+
 def member_cases() -> dict:
     """name -> (encode() -> bytes, decode(bytes) -> value, expected value) of every member pair."""
     import numpy as np
@@ -233,6 +247,11 @@ def main(argv=None) -> int:
         else:
             golden.write_bytes(data)
             sys.stdout.write(f"{name}: wrote {len(data)} bytes\n")
+    if not args.check:  # the decoded frames of every golden file, pinned by digest
+        import json
+
+        digests = {name: frames_digest(HERE / f"{name}.sgim") for name in CASES}
+        (HERE / "frames.json").write_text(json.dumps(digests, indent=1) + "\n")
     return 1 if bad else 0
 
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from skingim.codec.basis import BasisInfo, basis_fields, encode_basis, encode_coefs
 from skingim.codec.corrections import FIX_STEP, encode_corrections
+from skingim.codec.packing import portable
 
 __all__ = ["ResidualBasis", "TRAIN_VERTEX_FRAMES", "fit_basis", "training_segments"]
 
@@ -107,7 +108,7 @@ def _candidate(M: np.ndarray, D: np.ndarray, tau: float, share: float, diag: flo
         return None
     B, qB, bmax = B[ok], qB[ok], bmax[ok]
     qc = COEF_SHARE * tau / np.sqrt(len(B)) / (bmax * qB)
-    return B, qB * qc
+    return B, np.asarray(portable(qB * qc))  # the manifest's scales, the same on every machine
 
 
 def fit_basis(residuals: np.ndarray, order: np.ndarray, tau: float, diag: float,

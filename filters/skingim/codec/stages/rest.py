@@ -97,8 +97,11 @@ def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
     V = np.asarray(anim.rest_pose, dtype=np.float64)
     lo = np.minimum(flo.min(axis=0), V.min(axis=0))
     hi = np.maximum(fhi.max(axis=0), V.max(axis=0))
-    diag = float(np.linalg.norm(fhi.max(axis=0) - flo.min(axis=0)))
-    frame_diag = float(np.linalg.norm(fhi - flo, axis=1).min())
+    # sums of squares rather than norm: a vector's norm goes through BLAS (dot), whose last bit
+    # depends on the CPU's kernel, and these numbers are written to the manifest
+    d = fhi.max(axis=0) - flo.min(axis=0)
+    diag = float(np.sqrt(np.sum(d * d)))
+    frame_diag = float(np.sqrt(np.sum((fhi - flo) ** 2, axis=1)).min())
     pct = s.threshold_pct
     tau = None if pct is None else float(pct) / 100.0 * frame_diag
     return Box(lo, np.where(hi - lo > 0, hi - lo, 1.0), diag, tau)

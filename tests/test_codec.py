@@ -259,10 +259,14 @@ def test_poses_center_translation_and_second_order(twist):
 
 
 def test_auto_skinning_follows_the_skeleton_source(twist, tmp_path):
-    # a given skeleton (the synthetic ground truth) is skinned with ORCS, the decomposition with LBS
+    # the input's own skin (the synthetic ground truth, linear blend skinning) and the
+    # decomposition are skinned with LBS, a skeleton file with ORCS
     anim, _ = twist
     assert anim.skeleton is not None
     s = encode_animation(anim, tmp_path / "a.sgim", width=48, dt=False)
+    assert s["skinning"] == "lbs"
+    s = encode_animation(type(anim)(P=anim.P, F=anim.F, fps=anim.fps), tmp_path / "f.sgim", width=48,
+                         dt=False, skeleton=anim.skeleton)
     assert s["skinning"] == "orcs"
     bare = type(anim)(P=anim.P[:4], F=anim.F, fps=anim.fps)
     s = encode_animation(bare, tmp_path / "b.sgim", width=48, bones=2, dt=False)

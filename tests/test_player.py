@@ -72,6 +72,8 @@ CASES = {
     # 3 frames a segment: 4 segments, each with its own poses, video key frame and corrections
     "horse_segments": ("horse_gallop", ["--connectivity", "gim", "--skinning", "orcs", "--dt", "on",
                                         "--bones", "16", "--segment-seconds", "0.1"], "gim"),
+    # a glTF skin whose UV seams Draco cuts into copies of vertices (split vertices in `mesh`)
+    "cesiumman": ("cesiumman/CesiumMan.glb", [], "vertices"),
 }
 
 
@@ -86,6 +88,9 @@ def encoded(tmp_path_factory, datasets):
     out = tmp_path_factory.mktemp("player")
     clips = {}
     for ds in {c[0] for c in CASES.values()}:
+        if ds.endswith(".glb"):  # an asset, encoded whole
+            clips[ds] = datasets / ds
+            continue
         src = datasets / ds / "anim.npz"
         if not src.is_file():
             pytest.skip(f"dataset {src} is missing")

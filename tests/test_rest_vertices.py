@@ -162,28 +162,45 @@ def test_decoder_refuses_inconsistent_vertex_manifests(twist, tmp_path):
             Manifest.from_json(json.loads(json.dumps({**m, **change})), "x.sgim")
 
 
-def test_meshes_draco_does_not_keep_are_refused():
-    """A bowtie (a vertex shared by two fans) is split by Draco: the mesh member refuses it."""
-    from skingim.codec.rest_mesh import encode_rest_mesh
+def test_bowtie_split_by_draco_comes_back_whole():
+    """A bowtie (a vertex shared by two fans): Draco cuts vertex 0 in two, the member puts it back."""
+    from skingim.codec import rest_mesh
 
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0.5]], dtype=np.float64)
+    F = np.array([[0, 1, 2], [0, 3, 4]])
+    for layout in rest_mesh.MESH_LAYOUTS:
+        data, order, X, _ = rest_mesh.encode_rest_mesh(V, F, 10, V.min(axis=0), np.ptp(V, axis=0), layout)
+        assert len(rest_mesh._decode(data, 5, 2, layout)[2]) == 6  # 6 Draco vertices for 5
+        rest, faces, order2 = rest_mesh.decode_rest_mesh(data, 5, 2, layout)
+        np.testing.assert_array_equal(faces, canonical_faces(F))
+        np.testing.assert_array_equal(np.sort(order2), np.arange(5))
+        assert np.abs(rest - V).max() <= 0.5 * np.ptp(V, axis=0).max() / 1023 * (1 + 1e-6)
+
+
+def test_meshes_draco_does_not_keep_are_refused():
+    """Faces Draco drops (a degenerate face) cannot be coded in the mesh member."""
+    from skingim.codec.rest_mesh import encode_rest_mesh
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=np.float64)
     with pytest.raises(ValueError, match="Draco does not keep"):
-        encode_rest_mesh(V, np.array([[0, 1, 2], [0, 3, 4]]), 10, V.min(axis=0), np.ptp(V, axis=0))
+        encode_rest_mesh(V, np.array([[0, 1, 2], [1, 3, 2], [1, 1, 2]]), 10, V.min(axis=0), np.ptp(V, axis=0))
 
 
-@pytest.mark.slow
-def test_auto_falls_back_to_the_geometry_image(datasets, tmp_path):
+def test_non_manifold_md2_takes_the_vertex_domain(datasets, tmp_path):
+    """sydney.md2 has 10 non-manifold edges, which Draco cuts: its vertices come back all the same
+    (it fell back to the geometry image before the mesh member took split vertices)."""
     from skingim.decompose import DecomposeParams
     from skingim.io import load_animation
 
-    a = load_animation(datasets / "sydney_md2" / "sydney.md2")  # 10 non-manifold edges
+    a = load_animation(datasets / "sydney_md2" / "sydney.md2")
     anim = Animation(P=a.P[:3].copy(), F=a.F, fps=a.fps)
     kw = dict(decompose_params=DecomposeParams(bones=4, iterations=2), width=48)
-    with pytest.raises(SkingimError, match="rest domain 'vertices': Draco does not keep"):
-        encode_animation(anim, tmp_path / "v.sgim", rest_domain="vertices", **kw)
-    assert not (tmp_path / "v.sgim").exists()
     s = encode_animation(anim, tmp_path / "a.sgim", **kw)
-    assert s["rest_domain"] == "gim" and s["connectivity"] == "original"
+    assert s["rest_domain"] == "vertices" and s["connectivity"] == "original"
+    with Decoder(tmp_path / "a.sgim") as d:
+        Y = np.stack(list(d.frames()))
+    diag = np.linalg.norm(anim.P.max(axis=1) - anim.P.min(axis=1), axis=1)
+    assert (np.linalg.norm(Y - anim.P, axis=2).max(axis=1) / diag).max() <= 0.003 * (1 + 1e-9)
 
 
 # ---- member layouts: "previous-vertex" weights and "draco-order" mesh against the first layouts
@@ -382,3 +399,47 @@ def test_draco_order_falls_back_when_draco_would_merge_vertices(monkeypatch):
         Xd, Fd, od = rest_mesh.decode_rest_mesh(d, len(V), len(F), lay)
         np.testing.assert_array_equal(Xd, X)
         np.testing.assert_array_equal(Fd, canonical_faces(F))
+
+
+def test_draco_split_vertices_keep_the_input_mesh(datasets):
+    """CesiumMan's UV seams leave vertices where two triangle fans meet: Draco cuts them into copies
+    (3,572 Draco vertices for 3,273), which the member maps back onto the input's numbering."""
+    from skingim.codec import rest_mesh
+    from skingim.io import load_animation
+
+    anim = load_animation(datasets / "cesiumman" / "CesiumMan.glb")
+    V, F = anim.rest_pose, anim.F
+    lo, size = V.min(axis=0), V.max(axis=0) - V.min(axis=0)
+    for layout in rest_mesh.MESH_LAYOUTS:
+        data, order, X, written = rest_mesh.encode_rest_mesh(V, F, 12, lo, size, layout)
+        assert written == layout
+        _, _, idx = rest_mesh._decode(data, len(V), len(F), layout)
+        assert len(idx) > len(V)  # copies of split vertices
+        rest, faces, order2 = rest_mesh.decode_rest_mesh(data, len(V), len(F), layout)
+        np.testing.assert_array_equal(np.sort(order2), np.arange(len(V)))
+        np.testing.assert_array_equal(order2, order)
+        np.testing.assert_array_equal(faces, canonical_faces(F))
+        step = size.max() / (2 ** 12 - 1)
+        assert np.abs(rest - V).max() <= 0.5 * step * (1 + 1e-6)
+        np.testing.assert_array_equal(rest, X)
+    # a copy moved away from its vertex is refused
+    data, *_ = rest_mesh.encode_rest_mesh(V, F, 12, lo, size, rest_mesh.DRACO_INDEX)
+    with pytest.raises(FormatError, match="cover the vertices"):
+        rest_mesh.decode_rest_mesh(data, len(V) + 1, len(F), rest_mesh.DRACO_INDEX)
+
+
+def test_gltf_skin_takes_the_vertex_domain_and_lbs(datasets, tmp_path, capsys):
+    """The input's own skin: the vertex-domain rest package (no geometry-image fallback) with linear
+    blend skinning, which is what the glTF skin is, within the default bound."""
+    out = tmp_path / "cesiumman.sgim"
+    assert main(["encode", str(datasets / "cesiumman" / "CesiumMan.glb"), "-o", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["rest_domain"], s["skinning"], s["connectivity"]) == ("vertices", "lbs", "original")
+    assert s["bytes_total"] < 0.5 * 66319  # the geometry-image rest package's file before
+    anim = __import__("skingim.io", fromlist=["load_animation"]).load_animation(
+        datasets / "cesiumman" / "CesiumMan.glb")
+    with Decoder(out) as d:
+        Y = np.stack(list(d.frames()))
+    err = np.linalg.norm(Y - anim.P, axis=2)
+    diag = np.linalg.norm(anim.P.max(axis=1) - anim.P.min(axis=1), axis=1)
+    assert (err.max(axis=1) / diag).max() * 100 <= 0.3 * (1 + 1e-9)

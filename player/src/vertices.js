@@ -45,8 +45,12 @@ function varintOrder(raw, n) {
  * indices in Draco's vertex order as LEB128 varints of zigzag differences (the first from 0).
  */
 export async function decodeVertexMesh(data, n, m, layout = 'draco') {
+  // Draco cuts a non-manifold vertex into one copy per fan: p >= n vertices whose input indices
+  // cover 0..n-1, the copies after the first in Draco's order holding the same position
+  let p = n;
   const check = (np, nf) => {
-    if (np !== n || nf !== m) {
+    p = np;
+    if (np < n || np > Math.max(n, 3 * m) || nf !== m) {
       throw new FormatError(`mesh member holds ${np} vertices and ${nf} faces, the manifest ${n} and ${m}`);
     }
   };
@@ -58,23 +62,31 @@ export async function decodeVertexMesh(data, n, m, layout = 'draco') {
     if (size > data.length - 4) throw new FormatError(`mesh member is corrupt: it holds ${data.length} bytes, fewer than its Draco mesh`);
     ({ P, Fd } = await decodeDracoMesh(data.subarray(4, 4 + size), 'mesh member', check));
     const raw = await unxz(data.subarray(4 + size), "mesh member's vertex order");
-    idx = varintOrder(raw, n);
+    idx = varintOrder(raw, p);
   } else {
     throw new FormatError(`unknown rest mesh encoding ${layout}`);
   }
   const seen = new Uint8Array(n);
   const order = new Int32Array(n);
   const rest = new Float32Array(3 * n);
-  for (let j = 0; j < n; j++) {
+  let t = 0;
+  for (let j = 0; j < p; j++) {
     const v = idx[j];
-    if (!(v >= 0 && v < n) || seen[v]) throw new FormatError("mesh member's input indices are not a permutation of the vertices");
+    if (!(v >= 0 && v < n)) throw new FormatError("mesh member's input indices do not cover the vertices once each (copies of split vertices aside)");
+    if (seen[v]) {
+      if (rest[3 * v] !== P[3 * j] || rest[3 * v + 1] !== P[3 * j + 1] || rest[3 * v + 2] !== P[3 * j + 2]) {
+        throw new FormatError("mesh member's copies of a split vertex hold different positions");
+      }
+      continue;
+    }
     seen[v] = 1;
-    order[j] = v;
+    order[t++] = v;
     rest[3 * v] = P[3 * j];
     rest[3 * v + 1] = P[3 * j + 1];
     rest[3 * v + 2] = P[3 * j + 2];
   }
-  return { rest, faces: renumberFaces(Fd, order, 'mesh member'), order };
+  if (t !== n) throw new FormatError("mesh member's input indices do not cover the vertices once each (copies of split vertices aside)");
+  return { rest, faces: renumberFaces(Fd, idx, 'mesh member'), order };
 }
 
 /** A stream of values of w bytes (w = 2: all high bytes, then all low bytes) at `at`, count `len`. */

@@ -25,11 +25,18 @@ The encoder writes "draco-order" and falls back to "draco" when the second Draco
 keep the first one's vertex order. The Draco vertex order is the "traversal order" of the
 ``weights`` and ``centers`` members: neighbours in it are mostly neighbours on the surface.
 
-Decoding: P, Fd = Draco decode, order from the attribute or the varints; order must be a
-permutation of 0..n-1 and Fd hold m faces; rest[order] = P and faces = order[Fd] (winding kept;
-returned in canonical order). A mesh Draco does not keep as it is (vertices it splits or drops,
-degenerate faces) cannot be coded this way: `encode_rest_mesh` raises a ValueError and the encoder
-keeps the geometry image.
+Split vertices: Draco's Edgebreaker cuts a non-manifold vertex (two fans of triangles that meet at
+one vertex, as on CesiumMan's UV seams) into one Draco vertex per fan. Each copy carries the input
+index of the vertex it came from, so the indices of the p >= n Draco vertices cover 0..n-1, the
+copies of one vertex in Draco's order after its first; the copies hold the same position (Draco
+quantizes them alike, and the decoder checks it).
+
+Decoding: P (p,3), Fd = Draco decode, idx (p,) from the attribute or the varints; idx must cover
+0..n-1 (each index at least once, p at most 3m), Fd hold m faces and the copies of a vertex one
+position; rest[idx] = P and faces = idx[Fd] (winding kept; returned in canonical order). The
+traversal order is idx with every copy after the first dropped. A mesh Draco does not keep (vertices
+it drops, degenerate faces) cannot be coded this way: `encode_rest_mesh` raises a ValueError and the
+encoder keeps the geometry image.
 """
 
 from __future__ import annotations
@@ -127,7 +134,8 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
     n = len(V)
     data = _draco(V, F, bits, lo, size, np.arange(n, dtype=np.uint32).reshape(-1, 1))
     try:
-        X, Fd, order = decode_rest_mesh(data, n, len(F))
+        X, Fd, idx = _decode(data, n, len(F), DRACO_INDEX)
+        order = _traversal(idx)
     except FormatError as exc:
         raise ValueError(f"Draco does not keep this mesh: {exc}") from None
     if not np.array_equal(Fd, canonical_faces(F)):
@@ -136,9 +144,9 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
         try:
             mesh = _draco(V, F, bits, lo, size, _repeat_rank(V))
             new = (len(mesh).to_bytes(4, "little") + mesh
-                   + pack_symbols(varints(zigzag(np.diff(order, prepend=0)))))
-            X2, Fd2, order2 = decode_rest_mesh(new, n, len(F), DRACO_ORDER)
-            if np.array_equal(X2, X) and np.array_equal(Fd2, Fd) and np.array_equal(order2, order):
+                   + pack_symbols(varints(zigzag(np.diff(idx, prepend=0)))))
+            X2, Fd2, idx2 = _decode(new, n, len(F), DRACO_ORDER)
+            if np.array_equal(X2, X) and np.array_equal(Fd2, Fd) and np.array_equal(idx2, idx):
                 return new, order, X, DRACO_ORDER
         except (ValueError, FormatError):
             pass  # Draco merged or reordered vertices without the index attribute: keep it
@@ -166,6 +174,18 @@ def decode_rest_mesh(data: bytes, n: int, m: int,
                      layout: str = DRACO_INDEX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of `encode_rest_mesh` -> (rest (n,3) float64 in input order, faces (m,3) int64
     canonical, order (n,) int64 the traversal order); `layout` the manifest's ``original.mesh``."""
+    rest, faces, idx = _decode(data, n, m, layout)
+    return rest, faces, _traversal(idx)
+
+
+def _traversal(idx: np.ndarray) -> np.ndarray:
+    """(n,) the input indices in Draco's order with every later copy of a split vertex dropped."""
+    _, first = np.unique(idx, return_index=True)
+    return idx[np.sort(first)]
+
+
+def _decode(data: bytes, n: int, m: int, layout: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`decode_rest_mesh` with idx (p,) the input index of every Draco vertex (copies included)."""
     what = "mesh member"
     if layout == DRACO_INDEX:
         P, Fd, idx = _draco_arrays(data, what, index=True)
@@ -181,16 +201,21 @@ def decode_rest_mesh(data: bytes, n: int, m: int,
         idx = None
     else:
         raise FormatError(f"unknown rest mesh encoding {layout!r}")
-    if len(P) != n or len(Fd) != m:
-        raise FormatError(f"mesh member holds {len(P)} vertices and {len(Fd)} faces, the manifest "
+    p = len(P)
+    if not n <= p <= max(n, 3 * m) or len(Fd) != m:
+        raise FormatError(f"mesh member holds {p} vertices and {len(Fd)} faces, the manifest "
                           f"{n} and {m}")
     if idx is None:
-        raw = unpack(data[4 + size:], "mesh member's vertex order", max_size=VARINT_BYTES * n)
-        idx = np.cumsum(unzigzag(from_varints(raw, n, "mesh member's vertex order")))
-    if not np.array_equal(np.sort(idx), np.arange(n)):
-        raise FormatError("mesh member's input indices are not a permutation of the vertices")
-    if Fd.size and (Fd.min() < 0 or Fd.max() >= n):
+        raw = unpack(data[4 + size:], "mesh member's vertex order", max_size=VARINT_BYTES * p)
+        idx = np.cumsum(unzigzag(from_varints(raw, p, "mesh member's vertex order")))
+    idx = idx.astype(np.int64)
+    if idx.min(initial=0) < 0 or idx.max(initial=-1) >= n or np.unique(idx).size != n:
+        raise FormatError("mesh member's input indices do not cover the vertices once each "
+                          "(copies of split vertices aside)")
+    if Fd.size and (Fd.min() < 0 or Fd.max() >= p):
         raise FormatError("mesh member refers to vertices outside the mesh")
     rest = np.empty((n, 3), dtype=np.float64)
     rest[idx] = P
+    if p > n and not np.array_equal(rest[idx], P.astype(np.float64)):
+        raise FormatError("mesh member's copies of a split vertex hold different positions")
     return rest, canonical_faces(idx[Fd]), idx

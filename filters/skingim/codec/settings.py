@@ -132,9 +132,9 @@ class EncodeSettings:
         "file", group="skeleton")
     skinning: str = _opt(
         "auto", "Skinning",
-        "skinning of the texels: auto (orcs with a given skeleton, lbs with the decomposition, which "
-        "is fitted for lbs), orcs (optimized centers of rotation), lbs (linear blend), dqs (dual "
-        "quaternions)", "enum", choices=("auto", "orcs", "lbs", "dqs"))
+        "skinning of the texels: auto (lbs with the input's own skin or the decomposition, both "
+        "linear blend skinning; orcs with a skeleton file), orcs (optimized centers of rotation), "
+        "lbs (linear blend), dqs (dual quaternions)", "enum", choices=("auto", "orcs", "lbs", "dqs"))
     codec: str = _opt(DEFAULT_CODEC, "Video codec", "codec of the differential texture (DT) video",
                       "enum", choices=_codecs)
     quality: int | None = _opt(

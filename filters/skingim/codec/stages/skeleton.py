@@ -143,5 +143,8 @@ def skeleton_stage(anim: Animation, s: EncodeSettings, report, decompose_params=
         raise SkingimError(f"{b} bones exceed the {max_bones(16)} a 16-bit index map holds")
     if b > max_bones(map_bits):
         raise SkingimError(f"skinning maps of {map_bits} bits cannot hold {b} bones")
-    skinning = s.skinning if s.skinning != "auto" else ("lbs" if source == "decomposition" else "orcs")
+    # auto: the input's own skin (glTF, and the other interchange formats) is linear blend skinning,
+    # so LBS reproduces its frames exactly; so does the decomposition, fitted for LBS; ORCS for a
+    # skeleton file, whose weights may come from anywhere (the paper's choice)
+    skinning = s.skinning if s.skinning != "auto" else ("orcs" if source == "file" else "lbs")
     return SkeletonStage(skel, source, skinning, map_bits, seconds, fit)

@@ -413,7 +413,7 @@ def test_draco_split_vertices_keep_the_input_mesh(datasets):
     for layout in rest_mesh.MESH_LAYOUTS:
         data, order, X, written = rest_mesh.encode_rest_mesh(V, F, 12, lo, size, layout)
         assert written == layout
-        _, _, idx = rest_mesh._decode(data, len(V), len(F), layout)
+        idx = rest_mesh._decode(data, len(V), len(F), layout)[2]
         assert len(idx) > len(V)  # copies of split vertices
         rest, faces, order2 = rest_mesh.decode_rest_mesh(data, len(V), len(F), layout)
         np.testing.assert_array_equal(np.sort(order2), np.arange(len(V)))
@@ -435,7 +435,7 @@ def test_gltf_skin_takes_the_vertex_domain_and_lbs(datasets, tmp_path, capsys):
     assert main(["encode", str(datasets / "cesiumman" / "CesiumMan.glb"), "-o", str(out), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert (s["rest_domain"], s["skinning"], s["connectivity"]) == ("vertices", "lbs", "original")
-    assert s["bytes_total"] < 0.5 * 66319  # the geometry-image rest package's file before
+    assert s["bytes_total"] - s["bytes_images"] < 0.5 * 66319  # positions alone on the geometry image
     anim = __import__("skingim.io", fromlist=["load_animation"]).load_animation(
         datasets / "cesiumman" / "CesiumMan.glb")
     with Decoder(out) as d:

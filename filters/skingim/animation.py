@@ -34,6 +34,35 @@ class Skeleton:
 
 
 @dataclass
+class Surface:
+    """What a renderer needs beside the positions, on the input's vertices in their order.
+
+    Attributes
+    ----------
+    uv : list of (n,2) float64, one per UV set (glTF TEXCOORD_s: origin top left, v down)
+    normals : (n,3) float64 unit normals of the rest pose, or None
+    colors : (n,4) float64 RGBA in [0,1] (glTF COLOR_0, linear), or None
+    face_material : (m,) int64 index into `materials` of every face (-1: none), or None
+    materials : list of dict, glTF 2.0 material objects (their texture indices into `textures`)
+    textures : list of dict, glTF texture objects ({"source": image index, "sampler": index})
+    samplers : list of dict, glTF sampler objects
+    images : list of (mime type, bytes), the images as they were in the input (not re-encoded)
+    """
+
+    uv: list = field(default_factory=list)
+    normals: np.ndarray | None = None
+    colors: np.ndarray | None = None
+    face_material: np.ndarray | None = None
+    materials: list = field(default_factory=list)
+    textures: list = field(default_factory=list)
+    samplers: list = field(default_factory=list)
+    images: list = field(default_factory=list)
+
+    def is_empty(self) -> bool:
+        return not self.uv and self.normals is None and self.colors is None and not self.materials
+
+
+@dataclass
 class Animation:
     """A mesh animation.
 
@@ -46,6 +75,7 @@ class Animation:
     name : str
     skeleton : Skeleton or None
     rest : (n,3) float64 rest pose when the source has one distinct from frame 0, else None
+    surface : Surface (UVs, normals, colours, materials) when the source has them, else None
     """
 
     P: np.ndarray
@@ -55,6 +85,7 @@ class Animation:
     skeleton: Skeleton | None = None
     rest: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    surface: Surface | None = None
 
     @property
     def n_frames(self) -> int:

@@ -42,7 +42,8 @@ __all__ = ["TEMP_PREFIX", "claim_file", "atomic_file", "temp_file", "claim_frame
 
 TEMP_PREFIX = ".skingim-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
-_FRAME_RE = re.compile(r"^(frame_\d{4,}|rest)\.(ply|obj)$")
+_FRAME_RE = re.compile(
+    r"^((frame_\d{4,}|rest)\.(ply|obj)|materials\.mtl|texture_\d+\.(png|jpg|webp|ktx2|bin))$")
 _SWEEP_AGE = 60.0  # seconds: a temporary younger than this is never swept (its pid may be reused)
 
 
@@ -174,7 +175,8 @@ def atomic_file(path, mode: str = "wb") -> Iterator:
 
 
 def is_our_frame(name: str) -> bool:
-    """A file name our frame writers produce (frame_NNNN.ply|obj, rest.ply|obj)."""
+    """A file name our frame writers produce (frame_NNNN.ply|obj, rest.ply|obj, and beside textured
+    frames materials.mtl and texture_N.png|jpg|webp|ktx2|bin)."""
     return bool(_FRAME_RE.match(name))
 
 

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skingim.animation import Surface
 from skingim.codec.basis import basis_fields, decode_basis, decode_coefs
 from skingim.codec.corrections import Corrections
 from skingim.codec.faces import decode_faces
@@ -47,9 +48,10 @@ from skingim.codec.manifest import Manifest, segment_member
 from skingim.codec.maps import decode_map
 from skingim.codec.mask import decode_mask
 from skingim.codec.poses import decode_poses
-from skingim.codec.rest_mesh import decode_rest_mesh
+from skingim.codec.rest_mesh import decode_mesh_attributes, decode_rest_mesh
 from skingim.codec.scales import decode_scales
 from skingim.codec.seam import decode_seam
+from skingim.codec.surface import decode_materials, decode_uv_sets, skinned_normals, vertex_normals
 from skingim.codec.texture import decode_texture, requantize16
 from skingim.codec.vertex_centers import decode_vertex_centers
 from skingim.codec.vertex_map import decode_vertex_map
@@ -74,6 +76,7 @@ class Decoder:
         "original")
     n_frames, n_vertices (output), fps, manifest (the stored dict), header (`Manifest`), connectivity
     rest_vertices : (nv,3) decoded rest positions of the reconstruction's vertices
+    surface : `skingim.animation.Surface` (UVs, rest normals, colours, materials) or None
     """
 
     def __init__(self, path):
@@ -87,6 +90,7 @@ class Decoder:
             m = self.header = Manifest.from_json(self.manifest, path)
             self.n_frames, self.fps, self.connectivity = m.video.frames, m.video.fps, m.connectivity
             self.video = self.manifest["video"]
+            self.surface = None
             if m.rest_domain == "vertices":
                 self._open_vertices(m)
             else:
@@ -110,9 +114,12 @@ class Decoder:
         on the input's vertices and there is no vertex map."""
         o = m.original
         n, b = o.vertices, m.skeleton.bones
-        X, self.faces, order = decode_rest_mesh(self.reader.read("mesh"), n, o.faces, o.mesh)
+        mesh = self.reader.read("mesh")
+        X, self.faces, order = decode_rest_mesh(mesh, n, o.faces, o.mesh)
         idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order,
                                        o.weights, self.faces)
+        self.influences = (idx, w)
+        self.surface = self._surface(o, mesh, order, X) if o.surface else None
         C = None
         if m.skinning == "orcs":
             if m.centers == "texture":
@@ -132,6 +139,40 @@ class Decoder:
         self.rest_vertices = X
         self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
         self.n_vertices = n
+
+    def _surface(self, o, mesh: bytes, order, X) -> Surface:
+        """The UVs, rest normals, colours and materials of the file (`skingim.codec.surface`)."""
+        sf = o.surface
+        att = decode_mesh_attributes(mesh, o.vertices, o.faces, o.mesh)
+        uv = [att["uv"]] if sf["uv_sets"] >= 1 else []
+        if sf["uv_sets"] > 1:
+            uv += decode_uv_sets(self.reader.read("uv_sets"), o.vertices, sf["uv_ranges"], order,
+                                 sf["uv_bits"])
+        if (sf["uv_sets"] >= 1 and "uv" not in att) or (sf["normals"] == "carried" and "normals" not in att):
+            raise FormatError("the mesh member lacks the surface attributes the manifest declares")
+        N = None
+        if sf["normals"] == "carried":
+            N = att["normals"]
+        elif sf["normals"] is not None:
+            N = vertex_normals(X, self.faces, sf["normals"])
+        out = Surface(uv=uv, normals=N, colors=att.get("colors") if sf["colors"] else None)
+        if sf["materials"]:
+            d = decode_materials(self.reader, o.faces)
+            out.materials, out.textures, out.samplers = d["materials"], d["textures"], d["samplers"]
+            out.images, out.face_material = d["images"], d["face_material"]
+        return out
+
+    def frame_normals(self, k: int, Y: np.ndarray) -> np.ndarray | None:
+        """(n,3) unit normals of decoded frame k with positions Y, by the file's rule: recomputed from
+        Y ("faces", "welded" over the rest positions), or the carried rest normals moved by each
+        vertex's blended rotation (sum_j w_ij R_kj). None when the file has no normals."""
+        sf = None if self.header.original is None else self.header.original.surface
+        if not sf or sf.get("normals") is None:
+            return None
+        if sf["normals"] != "carried":
+            return vertex_normals(Y, self.faces, sf["normals"], rest=self.rest_vertices)
+        sd = self.segment(self.reader.segment_of(k))
+        return skinned_normals(self.surface.normals, *self.influences, sd.R[k - sd.first])
 
     def _open_gim(self, m: Manifest) -> None:
         """Rest domain "gim": geometry image, skinning maps, centers, faces and vertex map."""

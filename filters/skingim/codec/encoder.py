@@ -213,13 +213,14 @@ def _finish(out_path: Path, anim: Animation, s: EncodeSettings, box, sk: Skeleto
         st.close()
     with ContainerReader(out_path) as r:
         summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, st.frames,
-                               manifest.video.fps)
+                               manifest.video.fps, r.sizes())
     gi = rest.gi
     summary.update({
         "width": 0 if gi is None else gi.width, "height": 0 if gi is None else gi.height,
         "bones": sk.skel.n_bones, "codec": s.codec if gi is not None else None,
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
-        "rest_domain": rest.domain, "texels": 0 if rest.lin is None else len(rest.lin),
+        "rest_domain": rest.domain, "rest_domain_reason": rest.reason,
+        "texels": 0 if rest.lin is None else len(rest.lin),
         "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
         "frames_per_second_encode": st.frames / max(st.seconds, 1e-9),
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
@@ -295,11 +296,13 @@ def _skeleton(skel, source: str) -> Skeleton:
                     [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))], source)
 
 
-def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dict:
+def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float, sizes: dict | None = None) -> dict:
     """Rate figures of a container: bytes of the rest package (header and manifest included) and
-    of the stream, bpvf over the input vertex count, ratios against one binary PLY frame."""
+    of the stream, bpvf over the input vertex count, ratios against one binary PLY frame; with the
+    member `sizes`, the bytes of the images (members ``image_<i>``, the input's own files) apart."""
     stream = int(section_sizes["stream"])
     total = int(section_sizes["total"])
+    images = sum(int(v) for name, v in (sizes or {}).items() if name.startswith("image_"))
     rest = total - stream
     per_frame = stream / k
     ply = ply_frame_bytes(n, m)
@@ -310,4 +313,5 @@ def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dic
         "bpvf_total": bpvf(total, n, k), "bpvf_stream": bpvf(stream, n, k),
         "ratio_rest_vs_ply": ply / rest, "ratio_stream_vs_ply": ply / per_frame,
         "stream_kBps": stream_kBps(per_frame, fps),
+        "bytes_images": images, "bpvf_total_without_images": bpvf(total - images, n, k),
     }

@@ -120,14 +120,39 @@ class Original:
     weight_bits: int | None = None
     influences: int | None = None
     weights: str | None = None  # the weights member's layout: None (the first) or "previous-vertex"
+    surface: dict | None = None  # UVs, normals, colours, materials (`skingim.codec.surface`)
 
     def to_json(self) -> dict:
         if self.mesh is not None:
             return {"vertices": self.vertices, "faces": self.faces, "mesh": self.mesh,
                     "position_bits": self.position_bits, "weight_bits": self.weight_bits,
-                    "influences": self.influences, **({"weights": self.weights} if self.weights else {})}
+                    "influences": self.influences, **({"weights": self.weights} if self.weights else {}),
+                    **({"surface": self.surface} if self.surface else {})}
         return {"vertices": self.vertices, "faces": self.faces, "face_encoding": self.face_encoding,
                 "map_encoding": self.map_encoding, "pinned": self.pinned}
+
+
+def _surface_entry(sf) -> dict | None:
+    """The manifest's ``original.surface`` checked: uv_sets 0..8, uv_bits 6..20, normals None or a
+    rule, normal_bits 6..16 when carried, colors a bool, materials a bool, uv_ranges one per later set."""
+    if sf is None:
+        return None
+    from skingim.codec.surface import NORMAL_RULES
+
+    try:
+        sets, ub = int(sf["uv_sets"]), int(sf["uv_bits"])
+        normals = sf.get("normals")
+        colors, mats = bool(sf.get("colors", False)), bool(sf.get("materials", False))
+        ranges = [[float(x) for x in r] for r in sf.get("uv_ranges", [])]
+        ok = (0 <= sets <= 8 and 6 <= ub <= 20 and normals in (None, "carried", *NORMAL_RULES)
+              and len(ranges) == max(sets - 1, 0) and all(len(r) == 4 for r in ranges)
+              and (normals != "carried" or 6 <= int(sf["normal_bits"]) <= 16))
+    except (KeyError, TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise FormatError(f"manifest entry original.surface is malformed: {sf!r}"[:200])
+    return {**sf, "uv_sets": sets, "uv_bits": ub, "normals": normals, "colors": colors, "materials": mats,
+            "uv_ranges": ranges}
 
 
 @dataclass(frozen=True)
@@ -322,7 +347,7 @@ class Manifest:
             raise FormatError(f"unknown weights layout {o.get('weights')!r}")
         original = Original(_typed(_get(o, "vertices"), int, "original.vertices"),
                             _typed(_get(o, "faces"), int, "original.faces"), mesh=o["mesh"],
-                            weights=o.get("weights"),
+                            weights=o.get("weights"), surface=_surface_entry(o.get("surface")),
                             position_bits=_typed(_get(o, "position_bits"), int, "original.position_bits"),
                             weight_bits=_typed(_get(o, "weight_bits"), int, "original.weight_bits"),
                             influences=_typed(_get(o, "influences"), int, "original.influences"))

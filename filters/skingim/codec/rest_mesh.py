@@ -47,7 +47,8 @@ from skingim.codec.faces import canonical_faces
 from skingim.codec.packing import pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["encode_rest_mesh", "decode_rest_mesh", "MESH_COMPRESSION_LEVEL", "MESH_LAYOUTS", "DRACO_ORDER",
+__all__ = ["encode_rest_mesh", "decode_rest_mesh", "decode_mesh_attributes", "draco_attributes",
+           "MESH_COMPRESSION_LEVEL", "MESH_LAYOUTS", "DRACO_ORDER",
            "varints", "from_varints"]
 
 MESH_COMPRESSION_LEVEL = 10
@@ -83,7 +84,20 @@ def from_varints(raw: bytes, n: int, what: str) -> np.ndarray:
     return np.add.reduceat((b & np.uint64(0x7F)) << (np.uint64(7) * pos.astype(np.uint64)), starts)
 
 
-def _draco(V, F, bits, lo, size, attribute) -> bytes:
+def draco_attributes(uv=None, uv_bits: int = 12, normals=None, normal_bits: int = 8, colors=None) -> dict:
+    """The surface attributes of the mesh member (`skingim.codec.surface`) as DracoPy arguments:
+    uv (n,2) the first UV set, normals (n,3), colors (n,4) RGBA in [0,1] (8 bits a channel)."""
+    kw = {}
+    if uv is not None:
+        kw.update(tex_coord=np.asarray(uv, dtype=np.float64), tex_coord_quantization_bits=int(uv_bits))
+    if normals is not None:
+        kw.update(normals=np.asarray(normals, dtype=np.float64), normal_quantization_bits=int(normal_bits))
+    if colors is not None:
+        kw.update(colors=np.clip(np.rint(np.asarray(colors) * 255), 0, 255).astype(np.uint8))
+    return kw
+
+
+def _draco(V, F, bits, lo, size, attribute, extra=None) -> bytes:
     """DracoPy.encode with the member's settings; ValueError when Draco refuses the mesh."""
     import DracoPy
 
@@ -91,7 +105,8 @@ def _draco(V, F, bits, lo, size, attribute) -> bytes:
         return bytes(DracoPy.encode(
             V, F.astype(np.uint32), quantization_bits=int(bits), compression_level=MESH_COMPRESSION_LEVEL,
             quantization_origin=[float(x) for x in np.asarray(lo, dtype=np.float64)],
-            quantization_range=float(np.max(size)), generic_attributes={INDEX_ATTRIBUTE: attribute}))
+            quantization_range=float(np.max(size)), generic_attributes={INDEX_ATTRIBUTE: attribute},
+            **(extra or {})))
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types (e.g. all faces degenerate)
         raise ValueError(f"Draco does not keep this mesh: {exc}") from None
 
@@ -108,8 +123,8 @@ def _repeat_rank(V: np.ndarray) -> np.ndarray:
     return np.minimum(rank, 255).astype(np.uint8).reshape(-1, 1)
 
 
-def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
-                     layout: str = DRACO_ORDER) -> tuple[bytes, np.ndarray, np.ndarray, str]:
+def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size, layout: str = DRACO_ORDER,
+                     attributes: dict | None = None) -> tuple[bytes, np.ndarray, np.ndarray, str]:
     """Code the rest mesh.
 
     Parameters
@@ -118,6 +133,7 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
     bits : position quantization bits q (1..30)
     lo : (3,) quantization origin; size : (3,) box size (the range is its largest side)
     layout : "draco-order" (falls back to "draco" when Draco's vertex order differs) or "draco"
+    attributes : DracoPy arguments of the surface attributes (`draco_attributes`), or None
 
     Returns
     -------
@@ -132,9 +148,9 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
     V = np.asarray(V, dtype=np.float32)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     n = len(V)
-    data = _draco(V, F, bits, lo, size, np.arange(n, dtype=np.uint32).reshape(-1, 1))
+    data = _draco(V, F, bits, lo, size, np.arange(n, dtype=np.uint32).reshape(-1, 1), attributes)
     try:
-        X, Fd, idx = _decode(data, n, len(F), DRACO_INDEX)
+        X, Fd, idx, _ = _decode(data, n, len(F), DRACO_INDEX)
         order = _traversal(idx)
     except FormatError as exc:
         raise ValueError(f"Draco does not keep this mesh: {exc}") from None
@@ -142,10 +158,10 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
         raise ValueError("Draco does not keep this mesh's faces (degenerate or repeated faces)")
     if layout == DRACO_ORDER:
         try:
-            mesh = _draco(V, F, bits, lo, size, _repeat_rank(V))
+            mesh = _draco(V, F, bits, lo, size, _repeat_rank(V), attributes)
             new = (len(mesh).to_bytes(4, "little") + mesh
                    + pack_symbols(varints(zigzag(np.diff(idx, prepend=0)))))
-            X2, Fd2, idx2 = _decode(new, n, len(F), DRACO_ORDER)
+            X2, Fd2, idx2, _ = _decode(new, n, len(F), DRACO_ORDER)
             if np.array_equal(X2, X) and np.array_equal(Fd2, Fd) and np.array_equal(idx2, idx):
                 return new, order, X, DRACO_ORDER
         except (ValueError, FormatError):
@@ -154,7 +170,8 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
 
 
 def _draco_arrays(data: bytes, what: str, index: bool = False):
-    """Draco decode -> (points (p,3) float32, faces (f,3) int64, index attribute or None)."""
+    """Draco decode -> (points (p,3) float32, faces (f,3) int64, index attribute or None,
+    {"uv", "normals", "colors"} per Draco vertex where the mesh has them)."""
     import DracoPy
 
     try:
@@ -165,17 +182,30 @@ def _draco_arrays(data: bytes, what: str, index: bool = False):
         if index:
             att = mesh.get_attribute_by_unique_id(INDEX_ATTRIBUTE)
             idx = None if att is None else np.asarray(att["data"]).reshape(-1).astype(np.int64)
+        extra = {}
+        for key, name, c in (("uv", "tex_coord", 2), ("normals", "normals", 3), ("colors", "colors", 4)):
+            a = getattr(mesh, name, None)
+            if a is not None and np.size(a):
+                extra[key] = np.asarray(a).reshape(len(P), -1)[:, :c]
+        if "colors" in extra:
+            extra["colors"] = extra["colors"].astype(np.float64) / 255.0
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
         raise FormatError(f"{what} is corrupt: {exc}") from None
-    return P, Fd, idx
+    return P, Fd, idx, extra
 
 
 def decode_rest_mesh(data: bytes, n: int, m: int,
                      layout: str = DRACO_INDEX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of `encode_rest_mesh` -> (rest (n,3) float64 in input order, faces (m,3) int64
     canonical, order (n,) int64 the traversal order); `layout` the manifest's ``original.mesh``."""
-    rest, faces, idx = _decode(data, n, m, layout)
+    rest, faces, idx, _ = _decode(data, n, m, layout)
     return rest, faces, _traversal(idx)
+
+
+def decode_mesh_attributes(data: bytes, n: int, m: int, layout: str = DRACO_INDEX) -> dict:
+    """The surface attributes the mesh member carries ({"uv" (n,2), "normals" (n,3) unit, "colors"
+    (n,4)}, each where present), in input order."""
+    return _decode(data, n, m, layout)[3]
 
 
 def _traversal(idx: np.ndarray) -> np.ndarray:
@@ -184,11 +214,12 @@ def _traversal(idx: np.ndarray) -> np.ndarray:
     return idx[np.sort(first)]
 
 
-def _decode(data: bytes, n: int, m: int, layout: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`decode_rest_mesh` with idx (p,) the input index of every Draco vertex (copies included)."""
+def _decode(data: bytes, n: int, m: int, layout: str):
+    """`decode_rest_mesh` with idx (p,) the input index of every Draco vertex (copies included) and
+    the surface attributes in input order."""
     what = "mesh member"
     if layout == DRACO_INDEX:
-        P, Fd, idx = _draco_arrays(data, what, index=True)
+        P, Fd, idx, extra = _draco_arrays(data, what, index=True)
         if idx is None or len(idx) != len(P):
             raise FormatError("mesh member lacks the input-index attribute")
     elif layout == DRACO_ORDER:
@@ -197,7 +228,7 @@ def _decode(data: bytes, n: int, m: int, layout: str) -> tuple[np.ndarray, np.nd
         if len(data) < 4 or size > len(data) - 4:
             raise FormatError(f"mesh member is corrupt: it holds {len(data)} bytes, fewer than its "
                               "Draco mesh")
-        P, Fd, _ = _draco_arrays(data[4: 4 + size], what)
+        P, Fd, _, extra = _draco_arrays(data[4: 4 + size], what)
         idx = None
     else:
         raise FormatError(f"unknown rest mesh encoding {layout!r}")
@@ -218,4 +249,11 @@ def _decode(data: bytes, n: int, m: int, layout: str) -> tuple[np.ndarray, np.nd
     rest[idx] = P
     if p > n and not np.array_equal(rest[idx], P.astype(np.float64)):
         raise FormatError("mesh member's copies of a split vertex hold different positions")
-    return rest, canonical_faces(idx[Fd]), idx
+    att = {}
+    for key, a in extra.items():
+        out = np.empty((n, a.shape[1]), dtype=np.float64)
+        out[idx] = a
+        att[key] = out
+    if "normals" in att:
+        att["normals"] /= np.maximum(np.linalg.norm(att["normals"], axis=1, keepdims=True), 1e-300)
+    return rest, canonical_faces(idx[Fd]), idx, att

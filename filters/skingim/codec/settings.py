@@ -185,6 +185,17 @@ class EncodeSettings:
         None, "Weight bits",
         "rest domain vertices: bits of the quantized vertex weights; 0: automatic (from the "
         "correction threshold: `vertex_bits`)", "int", 4, 16, off=0, advanced=True)
+    uv_bits: int = _opt(
+        12, "UV bits",
+        "rest domain vertices: bits of each texture coordinate over its range (Draco); 12 keeps a "
+        "coordinate within 1/8192 of its range, a quarter texel of a 2048 texture", "int", 6, 20,
+        advanced=True)
+    normal_error: float = _opt(
+        1.0, "Normal error",
+        "largest angle in degrees between an input normal and the decoded one: the normals are "
+        "recomputed from the mesh (area-weighted, by a stated rule) where that stays within it, "
+        "else carried (Draco octahedral, the fewest bits within it)", "float", 0.01, 90,
+        advanced=True)
     map_bits: int | None = _opt(None, "Skinning map bits",
                                 "bits of the skinning maps, 8 or 16; 0: 8 when the bones fit",
                                 "int", 8, 16, off=0, advanced=True)

@@ -78,17 +78,55 @@ def finite_frames(frames):
         yield V
 
 
-def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int) -> int:
-    """Stream frames into `out` through `outputs.FrameFolder` (nothing in `out` changes on failure)."""
+_IMAGE_SUFFIX = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp", "image/ktx2": "ktx2"}
+
+
+def _surface_files(sf) -> tuple[dict, list, str | None]:
+    """The files beside textured frames: ({name: bytes} of materials.mtl and the images, material
+    names, the first image's file name)."""
+    images = [f"texture_{i}.{_IMAGE_SUFFIX.get(mime, 'bin')}" for i, (mime, _) in enumerate(sf.images)]
+    files = {name: data for name, (_, data) in zip(images, sf.images, strict=True)}
+    names, mtl = [], []
+    for i, mat in enumerate(sf.materials):
+        name = f"material_{i}"
+        names.append(name)
+        pbr = mat.get("pbrMetallicRoughness", {})
+        r, g, b, a = (list(pbr.get("baseColorFactor", [1, 1, 1, 1])) + [1, 1, 1, 1])[:4]
+        mtl.append(f"newmtl {name}\nKd {r:.6g} {g:.6g} {b:.6g}\nd {a:.6g}\n")
+        tex = pbr.get("baseColorTexture", {}).get("index")
+        if tex is not None and 0 <= tex < len(sf.textures):
+            src = sf.textures[tex].get("source")
+            if src is not None and 0 <= src < len(images):
+                mtl.append(f"map_Kd {images[src]}\n")
+    if names:
+        files["materials.mtl"] = "".join(mtl).encode("ascii")
+    return files, names, images[0] if images else None
+
+
+def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int, d=None, start: int = 0) -> int:
+    """Stream frames into `out` through `outputs.FrameFolder` (nothing in `out` changes on failure).
+    With a decoder `d` whose file has a surface, the frames carry its UVs and normals (the normals
+    of each frame by the file's rule) and the folder its materials.mtl and images."""
     from skingim.io.obj import format_obj
     from skingim.io.ply import format_ply
     from skingim.outputs import FrameFolder
 
+    sf = None if d is None else d.surface
+    files, names, texture = _surface_files(sf) if sf is not None else ({}, [], None)
+    uv = sf.uv[0] if sf is not None and sf.uv else None
     count = 0
     width = max(4, len(str(n_frames - 1)))
     with FrameFolder(out) as folder:
+        for name, data in files.items():
+            folder.write(name, data)
         for k, V in enumerate(finite_frames(frames)):
-            data = format_obj(V, faces, 9) if fmt == "obj" else format_ply(V, faces)
+            N = d.frame_normals(start + k, V) if sf is not None else None
+            if fmt == "obj":
+                data = format_obj(V, faces, 9, uv=uv, normals=N, mtllib="materials.mtl" if names else None,
+                                  face_material=None if sf is None else sf.face_material,
+                                  material_names=names)
+            else:
+                data = format_ply(V, faces, uv=uv, normals=N, texture=texture)
             folder.write(f"frame_{k:0{width}d}.{fmt}", data)
             count += 1
     return count
@@ -123,7 +161,7 @@ def _decode(args, out: Path, fmt: str) -> dict:
                 count = write_npz_frames(finite_frames(frames), stop - start, d.n_vertices, d.faces,
                                          d.fps, fh)
         else:  # frame files are streamed: memory does not grow with the frame count
-            count = _write_folder(frames, d.faces, out, fmt, stop - start)
+            count = _write_folder(frames, d.faces, out, fmt, stop - start, d, start)
         seconds = time.perf_counter() - t0
         nv, nf = d.n_vertices, len(d.faces)
     return {"input": str(args.input), "output": str(out), "format": fmt, "frames": count,

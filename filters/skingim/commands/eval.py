@@ -60,7 +60,8 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
             if progress is not None:
                 progress(f - start + 1, stop - start, "hausdorff")
         with __import__("skingim.container", fromlist=["ContainerReader"]).ContainerReader(sgim_path) as r:
-            rates = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, d.n_frames, d.fps)
+            rates = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, d.n_frames, d.fps,
+                                 r.sizes())
         out = {
             "frames_evaluated": stop - start,
             "hausdorff_mean_pct": float(np.mean([r["mean_pct"] for r in per_frame])),

@@ -6,6 +6,11 @@ bind-pose vertices with the skinning matrices M_kj = global_kj @ inverseBind_j, 
 kept in `Animation.skeleton`, so that P_ki = sum_j W_ij (R_kj rest_i + T_kj). `Animation.rest` is
 the bind pose placed in world space by the mesh node's transform Gm (identity in most files), and
 R_kj, T_kj are the blocks of M_kj @ Gm^-1, so rest and frames share one coordinate frame.
+
+`Animation.surface` keeps what a renderer needs: every TEXCOORD_s set, the normals of the rest pose
+(taken to world space like the positions), COLOR_0, each face's material, and the materials,
+textures, samplers and images (the image bytes as they are in the file: bufferView, data URI, or a
+file next to the glTF, read under the same rules as buffers).
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skingim.animation import Animation, Skeleton
+from skingim.animation import Animation, Skeleton, Surface
 from skingim.errors import FormatError, SkingimError
 
 _COMPONENT = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
@@ -25,6 +30,21 @@ _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "M
 _SUPPORTED_EXTENSIONS = {"KHR_mesh_quantization", "KHR_materials_unlit", "KHR_texture_transform",
                          "KHR_materials_emissive_strength", "KHR_lights_punctual"}
 _NORM_MAX = {"i1": 127.0, "u1": 255.0, "i2": 32767.0, "u2": 65535.0, "u4": 4294967295.0}
+MAX_UV_SETS = 8
+
+
+def _clean(d):
+    """A glTF object as plain JSON: None, empty dicts and empty lists dropped, recursively."""
+    if isinstance(d, dict):
+        out = {k: _clean(v) for k, v in d.items()}
+        return {k: v for k, v in out.items() if v is not None and v != {} and v != []}
+    if isinstance(d, list):
+        return [_clean(v) for v in d]
+    return d
+
+
+def _obj(x) -> dict:
+    return _clean(x.to_dict() if hasattr(x, "to_dict") else dict(x))
 
 
 class _Doc:
@@ -95,6 +115,29 @@ class _Doc:
         raw = np.frombuffer(data, dtype=np.uint8, count=need - start, offset=start)
         rows = np.lib.stride_tricks.as_strided(raw, shape=(count, elem), strides=(stride, 1))
         return np.ascontiguousarray(rows).view(dtype).reshape(count, ncomp)
+
+    def image(self, i: int) -> tuple[str, bytes]:
+        """(mime type, bytes) of image i, as stored (bufferView, data URI or a file beside the glTF)."""
+        img = self.g.images[i]
+        mime = img.mimeType or ""
+        if img.bufferView is not None:
+            bv = self.g.bufferViews[img.bufferView]
+            data = self.buffer(bv.buffer)
+            start = bv.byteOffset or 0
+            if start + bv.byteLength > len(data):
+                raise FormatError(f"{self.name}: image {i} reads past the end of its buffer")
+            return mime, bytes(data[start: start + bv.byteLength])
+        uri = img.uri or ""
+        if uri.startswith("data:"):
+            head, _, body = uri.partition(",")
+            return mime or head[5:].split(";")[0], base64.b64decode(body)
+        if not uri:
+            raise FormatError(f"{self.name}: image {i} has neither a bufferView nor a URI")
+        path = self.base / uri
+        size = path.stat().st_size if path.is_file() else 0
+        if not mime:
+            mime = "image/png" if uri.lower().endswith(".png") else "image/jpeg"
+        return mime, self._external(i, uri, size)
 
     def accessor(self, i: int) -> np.ndarray:
         """(count, components) array of accessor i (float64 when float or normalized)."""
@@ -365,6 +408,7 @@ def _meshes(doc: _Doc, order: list[int], G: np.ndarray, morph: dict, times: np.n
     g = doc.g
     k = len(times)
     frames, faces, weights = [], [], []
+    uvs, normals, colors, mats = [], [], [], []  # per primitive
     bones: dict[tuple, int] = {}  # (skin, joint node, mesh transform) -> bone column
     bone_M, bone_rest, bone_names, bone_nodes = [], [], [], []
     all_skinned = True
@@ -385,6 +429,14 @@ def _meshes(doc: _Doc, order: list[int], G: np.ndarray, morph: dict, times: np.n
             if (prim.mode if prim.mode is not None else 4) not in (4, 5, 6):
                 continue
             F = _triangles(doc, prim, n, where)
+            uvs.append([doc.accessor(getattr(attrs, f"TEXCOORD_{t}"))[:, :2] for t in range(MAX_UV_SETS)
+                        if getattr(attrs, f"TEXCOORD_{t}", None) is not None])
+            nrm = doc.accessor(attrs.NORMAL)[:, :3] if getattr(attrs, "NORMAL", None) is not None else None
+            col = doc.accessor(attrs.COLOR_0) if getattr(attrs, "COLOR_0", None) is not None else None
+            if col is not None and col.shape[1] == 3:
+                col = np.concatenate([col, np.ones((n, 1))], axis=1)
+            colors.append(col)
+            mats.append(-1 if prim.material is None else int(prim.material))
             # Morph targets: X_k = X + sum_t w_kt D_t, weights from the node's animation or defaults.
             Xk = np.repeat(X[None], k, axis=0)
             if prim.targets:
@@ -423,6 +475,7 @@ def _meshes(doc: _Doc, order: list[int], G: np.ndarray, morph: dict, times: np.n
                 Gm = G[0, ni]
                 Gm_inv = np.linalg.inv(Gm)
                 Xk = np.einsum("ab,kib->kia", Gm[:3, :3], Xk) + Gm[:3, 3]
+                normals.append(_world_normals(nrm, Gm))
                 cols = []
                 for jj, jnode in enumerate(skin.joints):
                     key = (node.skin, jnode, np.round(Gm, 12).tobytes())
@@ -441,6 +494,7 @@ def _meshes(doc: _Doc, order: list[int], G: np.ndarray, morph: dict, times: np.n
                 all_skinned = False
                 weights.append((offset, None))
                 M = G[:, ni]
+                normals.append(_world_normals(nrm, M[0]))
                 Xk = np.einsum("kab,kib->kia", M[:, :3, :3], Xk) + M[:, None, :3, 3]
             frames.append(Xk)
             faces.append(F + offset)
@@ -502,4 +556,37 @@ def _meshes(doc: _Doc, order: list[int], G: np.ndarray, morph: dict, times: np.n
     anim.rest = rest
     anim.skeleton = skeleton
     anim.warnings.extend(warnings)
+    anim.surface = _surface(doc, [X.shape[1] for X in frames], faces,
+                            uvs, normals, colors, mats)
     return anim
+
+
+def _world_normals(N, G):
+    """(n,3) normals N taken to world space by the affine G (4,4): inverse transpose, unit length."""
+    if N is None:
+        return None
+    A = np.linalg.inv(G[:3, :3]).T
+    Nw = N @ A.T
+    return Nw / np.maximum(np.linalg.norm(Nw, axis=1, keepdims=True), 1e-300)
+
+
+def _surface(doc: _Doc, counts: list, faces: list, uvs: list, normals: list, colors: list,
+             mats: list) -> Surface | None:
+    """The merged primitives' surface attributes (a set missing from a primitive: zeros there; normals
+    only when every primitive has them)."""
+    g = doc.g
+    sets = max(len(u) for u in uvs)
+    uv = [np.concatenate([u[t] if t < len(u) else np.zeros((c, 2)) for u, c in zip(uvs, counts, strict=True)])
+          for t in range(sets)]
+    nrm = np.concatenate(normals) if all(x is not None for x in normals) else None
+    col = None
+    if any(x is not None for x in colors):
+        col = np.concatenate([x if x is not None else np.ones((c, 4))
+                              for x, c in zip(colors, counts, strict=True)])
+    fm = np.concatenate([np.full(len(f), m, dtype=np.int64) for f, m in zip(faces, mats, strict=True)])
+    materials = [_obj(m) for m in (g.materials or [])]
+    surf = Surface(uv=uv, normals=nrm, colors=col, face_material=fm if materials else None,
+                   materials=materials, textures=[_obj(t) for t in (g.textures or [])],
+                   samplers=[_obj(x) for x in (g.samplers or [])],
+                   images=[doc.image(i) for i in range(len(g.images or []))])
+    return None if surf.is_empty() else surf

@@ -126,11 +126,34 @@ def read_obj(path, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     return parse_obj(data, name or str(path))
 
 
-def format_obj(V: np.ndarray, F: np.ndarray, precision: int = 17) -> bytes:
-    """The bytes of an OBJ file with `v` and 1-based `f` records (precision significant digits)."""
+def format_obj(V: np.ndarray, F: np.ndarray, precision: int = 17, *, uv=None, normals=None,
+               mtllib: str | None = None, face_material=None, material_names=()) -> bytes:
+    """The bytes of an OBJ file with `v` and 1-based `f` records (precision significant digits).
+
+    With per-vertex `uv` (n,2) (glTF convention, v down: written as 1 - v) and `normals` (n,3), the
+    faces refer to `vt` / `vn` of the same index; with `mtllib`, `usemtl` switches to
+    material_names[face_material[f]] where the face material changes."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64) + 1
     vfmt = f"v %.{precision}g %.{precision}g %.{precision}g\n"
-    out = (vfmt * len(V)) % tuple(V.ravel().tolist())
-    out += ("f %d %d %d\n" * len(F)) % tuple(F.ravel().tolist())
-    return out.encode("ascii")
+    out = [f"mtllib {mtllib}\n" if mtllib else "", (vfmt * len(V)) % tuple(V.ravel().tolist())]
+    if uv is not None:
+        T = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+        out.append(("vt %.7g %.7g\n" * len(T)) % tuple(T.ravel().tolist()))
+    if normals is not None:
+        out.append(("vn %.6g %.6g %.6g\n" * len(normals)) % tuple(np.asarray(normals).ravel().tolist()))
+    ref = "%d" + ("/%d" if uv is not None else ("/" if normals is not None else "")) + (
+        "/%d" if normals is not None else "")
+    reps = 1 + (uv is not None) + (normals is not None)
+    G = np.repeat(F, reps, axis=1)
+    row = f"f {ref} {ref} {ref}\n"
+    groups = [(0, len(F), None)]
+    if mtllib and face_material is not None and len(F):
+        fm = np.asarray(face_material)
+        cut = np.concatenate([[0], np.flatnonzero(np.diff(fm)) + 1, [len(fm)]])
+        groups = [(a, b, int(fm[a])) for a, b in zip(cut[:-1], cut[1:], strict=True)]
+    for a, b, mat in groups:
+        if mat is not None and 0 <= mat < len(material_names):
+            out.append(f"usemtl {material_names[mat]}\n")
+        out.append((row * (b - a)) % tuple(G[a:b].ravel().tolist()))
+    return "".join(out).encode("ascii")

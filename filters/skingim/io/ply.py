@@ -168,14 +168,27 @@ def read_ply(path, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     return parse_ply(data, name or str(path))
 
 
-def format_ply(V: np.ndarray, F: np.ndarray, dtype: str = "f4") -> bytes:
-    """Binary little-endian PLY bytes: float (or double) xyz, uchar-counted int32 triangle lists."""
+def format_ply(V: np.ndarray, F: np.ndarray, dtype: str = "f4", *, uv=None, normals=None,
+               texture: str | None = None) -> bytes:
+    """Binary little-endian PLY bytes: float (or double) xyz, uchar-counted int32 triangle lists;
+    with per-vertex `normals` (n,3) nx ny nz and `uv` (n,2) texture_u texture_v (v up, as MeshLab
+    reads them: 1 - the glTF v), and a `comment TextureFile` naming `texture`."""
     V = np.asarray(V)
     F = np.asarray(F, dtype=np.int64)
     tname = {"f4": "float", "f8": "double"}[dtype]
+    cols = [np.asarray(V, dtype=np.float64)]
+    props = f"property {tname} x\nproperty {tname} y\nproperty {tname} z\n"
+    if normals is not None:
+        cols.append(np.asarray(normals, dtype=np.float64))
+        props += "".join(f"property {tname} n{c}\n" for c in "xyz")
+    if uv is not None:
+        cols.append(np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]))
+        props += f"property {tname} texture_u\nproperty {tname} texture_v\n"
+    V = np.concatenate(cols, axis=1) if len(cols) > 1 else V
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment skingim\n"
-        f"element vertex {len(V)}\nproperty {tname} x\nproperty {tname} y\nproperty {tname} z\n"
+        + (f"comment TextureFile {texture}\n" if texture else "")
+        + f"element vertex {len(V)}\n{props}"
         f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
     ).encode("ascii")
     fdt = np.dtype([("n", "u1"), ("idx", "<i4", (3,))])

@@ -88,6 +88,7 @@ class RestStage:
     original: dict | None  # the manifest's "original" section
     domain: str = "gim"  # the rest domain: "gim" or "vertices"
     order: np.ndarray | None = None  # rest domain "vertices": the mesh member's traversal order
+    reason: str = ""  # why this rest domain was taken (the encode summary's "rest_domain_reason")
 
 
 def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
@@ -181,7 +182,9 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     n, b = anim.n_vertices, sk.skel.n_bones
     report(1, 4, "rest mesh")
     q = vertex_position_bits(box, s)
-    mesh, order, X, layout = encode_rest_mesh(V, F, q, box.lo, box.size)  # X: the decoder's rest pose
+    attributes, surface = _surface_attributes(anim.surface, V, F, s)
+    # X: the decoder's rest pose
+    mesh, order, X, layout = encode_rest_mesh(V, F, q, box.lo, box.size, attributes=attributes)
     report(2, 4, "vertex weights")
     K = min(MAX_INFLUENCES, b)
     wb = s.resolved_weight_bits()
@@ -189,6 +192,8 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     weights = encode_vertex_weights(*quantize_vertex_weights(Wv, K, wb), order, b, wb, PREVIOUS_VERTEX, F)
     idx, w = decode_vertex_weights(weights, n, K, b, wb, order, PREVIOUS_VERTEX, F)
     members = {"mesh": mesh, "weights": weights}
+    if surface is not None:
+        members.update(_surface_members(anim.surface, surface, order, len(F), s))
     C = None
     if sk.skinning == "orcs":
         from skingim.skinning.orcs import orcs_centers
@@ -202,9 +207,51 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
             C = orcs_centers(X, F, (idx, w))
     skinner = TexelSkinner(X, idx, w, b, sk.skinning, C)
     original = {"vertices": n, "faces": int(len(F)), "mesh": layout, "position_bits": q,
-                "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX}
+                "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX, "surface": surface}
     report(4, 4, "static done")
     return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices", order)
+
+
+def _surface_attributes(sf, V, F, s: EncodeSettings) -> tuple[dict, dict | None]:
+    """(DracoPy arguments of the mesh member's surface attributes, the manifest's original.surface)
+    of the input's surface; normals recomputed by a rule where that stays within s.normal_error
+    degrees, else carried at the fewest octahedral bits that do (`skingim.codec.surface`)."""
+    from skingim.codec.rest_mesh import decode_mesh_attributes, draco_attributes
+    from skingim.codec.surface import NORMAL_BITS, angle_degrees, choose_normals
+
+    if sf is None or sf.is_empty():
+        return {}, None
+    entry = {"uv_sets": len(sf.uv), "uv_bits": int(s.uv_bits), "normals": None,
+             "colors": sf.colors is not None, "materials": bool(sf.materials)}
+    uv0 = sf.uv[0] if sf.uv else None
+    kw = draco_attributes(uv=uv0, uv_bits=s.uv_bits, colors=sf.colors)
+    if sf.normals is not None:
+        rule, err = choose_normals(sf.normals, V, F, float(s.normal_error))
+        entry["normals"] = rule
+        if rule == "carried":
+            # the fewest bits whose decoded normals stay within the bound (Draco's own coding)
+            for bits in NORMAL_BITS:
+                trial = {**kw, **draco_attributes(normals=sf.normals, normal_bits=bits)}
+                data = encode_rest_mesh(V, F, 12, V.min(axis=0), np.ptp(V, axis=0) + 1e-30,
+                                        attributes=trial)
+                got = decode_mesh_attributes(data[0], len(V), len(F), data[3])["normals"]
+                err = float(angle_degrees(got, sf.normals).max(initial=0.0))
+                if err <= s.normal_error or bits == NORMAL_BITS[-1]:
+                    break
+            kw, entry["normal_bits"] = trial, bits
+        entry["normal_error_deg"] = round(err, 4)
+    return kw, entry
+
+
+def _surface_members(sf, entry: dict, order, m: int, s: EncodeSettings) -> dict:
+    """Members ``uv_sets`` (UV sets after the first), ``materials`` and ``image_<i>``."""
+    from skingim.codec.surface import encode_materials, encode_uv_sets
+
+    out = {}
+    if len(sf.uv) > 1:
+        out["uv_sets"], entry["uv_ranges"] = encode_uv_sets(sf.uv[1:], order, int(s.uv_bits))
+    out.update(encode_materials(sf, m))
+    return out
 
 
 def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
@@ -213,11 +260,20 @@ def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, 
     the geometry image's texels."""
     if s.vertex_domain:
         try:
-            return _vertex_rest(anim, s, box, sk, report)
+            rest = _vertex_rest(anim, s, box, sk, report)
+            rest.reason = "asked" if s.rest_domain == "vertices" else "default with connectivity original"
+            return rest
         except ValueError as exc:
             if s.rest_domain == "vertices":
                 raise SkingimError(f"rest domain 'vertices': {exc}; use --rest-domain gim") from None
-    return _gim_rest(anim, s, box, sk, report)
+            reason = f"the vertex domain cannot hold this mesh ({exc})"
+    else:
+        reason = "asked" if s.rest_domain == "gim" else "connectivity gim"
+    rest = _gim_rest(anim, s, box, sk, report)
+    rest.reason = reason
+    if anim.surface is not None and not anim.surface.is_empty():
+        rest.reason += "; the geometry image does not keep UVs, normals or materials"
+    return rest
 
 
 def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:

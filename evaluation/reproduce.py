@@ -51,7 +51,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 CACHE = RESULTS / "cache"
-EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2}  # bump on a change here
+EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2, "gltfpack": 1}  # bump on a change here
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
@@ -91,6 +91,8 @@ CODE = {
     "sma": ["evaluation/baselines/sma.py", "filters/skingim/decompose.py"],
     "residual": ["evaluation/baselines/skin_residual.py", "evaluation/baselines/sma.py"],
     "pca": ["evaluation/baselines/pca.py", "evaluation/baselines/draco.py"],
+    "gltfpack": ["evaluation/baselines/gltfpack.py", "evaluation/baselines/meshopt_unpack.mjs",
+                 "filters/skingim/io"],
 }
 DEPS = {
     "decomp": ("decompose",),
@@ -99,6 +101,7 @@ DEPS = {
     "sma": ("sma", "metrics"),
     "skinres": ("residual", "decompose", "metrics"),
     "pca": ("pca", "metrics"),
+    "gltfpack": ("gltfpack", "metrics"),
 }
 
 
@@ -420,8 +423,27 @@ def job_pca(dataset: str, frames: int | None = None, components=PCA_COMPONENTS, 
     return {"grid": grid, "rows": rows}
 
 
+def job_gltfpack(dataset: str, position_bits: int, rotation_bits: int, translation_bits: int,
+                 frames: int | None = None) -> dict:
+    """gltfpack -cc on the input glTF (evaluation.baselines.gltfpack): sizes and the symmetric
+    Hausdorff distance of what it plays back, on the frames our jobs measure."""
+    from evaluation.baselines.gltfpack import packed_animation
+    from skingim.metrics import bpvf
+
+    a = load(dataset, frames)
+    size, geometry, b = packed_animation(source_path(dataset), position_bits=position_bits,
+                                         rotation_bits=rotation_bits, translation_bits=translation_bits)
+    k = min(a.n_frames, b.n_frames)  # gltfpack resamples at 30 Hz: its frame k is at time k / 30 too
+    ids = [i for i in hd_frame_ids(a.n_frames) if i < k]
+    rows = hd_rows(a, iter(b.P[:k]), b.F, ids)
+    return {"bytes": size, "bytes_without_images": geometry, "bpvf": bpvf(geometry, a.n_vertices, a.n_frames),
+            "packed_vertices": b.n_vertices, "packed_frames": b.n_frames, "hd": rows,
+            "hd_max_pct": float(max(rows["max_pct"])),
+            "hd_mean_of_max_pct": float(np.mean(rows["max_pct"]))}
+
+
 JOBS = {"decomp": job_decomp, "ours": job_ours, "draco": job_draco, "sma": job_sma, "skinres": job_skinres,
-        "pca": job_pca}
+        "pca": job_pca, "gltfpack": job_gltfpack}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -535,7 +557,10 @@ def main(argv=None) -> int:
                 "skingim.video", "skingim.gim", "evaluation.baselines.draco", "evaluation.baselines.sma",
                 "evaluation.baselines.skin_residual", "evaluation.baselines.pca"):
         importlib.import_module(mod)
+    from evaluation.assets import plan_assets, write_assets
+
     p1, p2 = plan(datasets, frames)
+    p2 += [j for j in plan_assets(datasets, frames) if j not in p2]
     failures: list = []
     t0 = time.perf_counter()
     if not args.report_only:
@@ -545,6 +570,10 @@ def main(argv=None) -> int:
     from evaluation.reproduce_report import write_report
 
     write_report(Path(args.out), datasets, frames, p1 + p2, failures, seconds)
+    try:
+        write_assets(Path(args.out), datasets, frames, cached, source_path)
+    except Exception:  # a missing job (failed above) leaves the asset table out, not the report
+        failures.append(("assets", {"dataset": "-"}, traceback.format_exc(limit=4)))
     for k, p, err in failures:
         sys.stderr.write(f"FAILED {k} {json.dumps(p)}\n{err}\n")
     return 0

@@ -42,8 +42,9 @@ def draco_decode_frame(buf: bytes, n: int | None = None) -> tuple[np.ndarray, np
     """Decode Draco bytes to ``V`` (n,3) float64 and ``F`` (m,3) int64.
 
     If the stream carries the ``index`` attribute of ``draco_encode_frame(..., with_index=True)``,
-    vertices are put back in the original order (``n`` = original count, checked) and faces are
-    expressed in original indices.
+    vertices are put back in the original order (``n`` = original count, checked; the copies Draco
+    makes of a vertex where two fans meet go back onto it) and faces are expressed in original
+    indices.
     """
     import DracoPy
 
@@ -55,7 +56,8 @@ def draco_decode_frame(buf: bytes, n: int | None = None) -> tuple[np.ndarray, np
         return V, F
     ix = np.asarray(att["data"]).reshape(-1).astype(np.int64)
     n = len(V) if n is None else int(n)
-    if len(ix) != len(V) or len(np.unique(ix)) != n or len(V) != n:
+    # Edgebreaker cuts a vertex where two fans meet into copies, each with the vertex's index
+    if len(ix) != len(V) or len(np.unique(ix)) != n or len(V) < n:
         raise ValueError(
             f"draco: decoded {len(V)} vertices with {len(np.unique(ix))} distinct indices, expected {n}"
         )

@@ -19,6 +19,8 @@ class Skeleton:
     R : (k,b,3,3) float64 per-frame bone rotations, relative to the rest pose (skinning matrices)
     T : (k,b,3) float64 per-frame bone translations, so that v' = sum_j w_ij (R_kj v_i + T_kj)
     W : (n,b) float64 weights, rows sum to one (kept dense internally; maps keep at most 4)
+    bind : (n,3) float64 the skin's bind-pose mesh the weights belong to, when the skeleton was read
+        from a file of its own (`skingim.skinning.skeleton_io.read_skeleton`), else None
     """
 
     R: np.ndarray
@@ -27,6 +29,7 @@ class Skeleton:
     names: list[str] = field(default_factory=list)
     parents: np.ndarray | None = None
     rest: np.ndarray | None = None
+    bind: np.ndarray | None = None
 
     @property
     def n_bones(self) -> int:
@@ -46,6 +49,7 @@ class Animation:
     name : str
     skeleton : Skeleton or None
     rest : (n,3) float64 rest pose when the source has one distinct from frame 0, else None
+    meta : what a scene reader found (format, meshes, time samples, blend shapes), for `skingim info`
     """
 
     P: np.ndarray
@@ -55,6 +59,7 @@ class Animation:
     skeleton: Skeleton | None = None
     rest: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:

@@ -1,7 +1,8 @@
 """Reading and writing mesh animations.
 
 `load_animation` reads a folder (or `.tar.gz`) of OBJ/PLY frames, a single mesh file, the shared
-`anim.npz` schema, glTF/GLB (skins and morph targets, baked per frame) and Quake II MD2.
+`anim.npz` schema, glTF/GLB (skins and morph targets, baked per frame), Quake II MD2, and the scene
+and cache formats of `skingim.io.alembic`, `.usd`, `.fbx` and `.pointcache`.
 `save_animation` writes an OBJ or PLY sequence or an npz, through a temporary path renamed at the end.
 Every reader ends in `validate_frames`, which raises `SkingimError` naming the file and frame.
 """
@@ -26,6 +27,7 @@ __all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "
            "require_surface", "write_npz", "write_npz_frames"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
 # Stems that name a rest (reference, bind) pose rather than a frame.
 _REST_STEM = re.compile(r"^(rest|reference|ref|bind|base|neutral)([_\-. ].*)?$", re.IGNORECASE)
@@ -36,20 +38,24 @@ def natural_key(name: str) -> list:
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", str(name))]
 
 
-def load_animation(path, *, fps: float | None = None, lazy: bool = False) -> Animation:
+def load_animation(path, *, fps: float | None = None, lazy: bool = False, mesh=None) -> Animation:
     """Read a mesh animation.
 
     Parameters
     ----------
     path : str or Path. A folder of OBJ/PLY frames (natural sort order; a folder holding `anim.npz`
         reads that), a `.tar.gz`/`.tgz`/`.tar` of such a folder, an `.npz` in the shared schema
-        (vertices (k,n,3), faces (m,3), fps), a `.gltf`/`.glb`, an `.md2`, or a single
+        (vertices (k,n,3), faces (m,3), fps), a `.gltf`/`.glb`, an `.md2`, an Alembic `.abc`, a USD
+        `.usd`/`.usda`/`.usdc`/`.usdz`, an `.fbx`, a `.pc2`/`.mdd` point cache (with `mesh`), or a single
         `.obj`/`.ply`/`.off`/`.stl` mesh (one frame).
-    fps : playback rate; overrides the file's (glTF animations are sampled at this rate, default 30).
+    fps : playback rate; overrides the file's (glTF animations are sampled at this rate, default 30;
+        Alembic, USD and FBX scenes are resampled at it, linear in time, see `skingim.io.scene`).
     lazy : for an `.npz` and a folder of OBJ/PLY frames, `Animation.P` is a
         `skingim.io.frames.FrameSource` that reads frames when indexed (the encoder's memory then
         does not grow with the frame count); the first frame is read and checked at once, every
         other frame when it is read. Other inputs are read whole.
+    mesh : the rest mesh (OBJ/PLY/...) of a `.pc2`/`.mdd` point cache (default: the mesh of the same
+        stem beside it); refused for other inputs.
 
     Returns
     -------
@@ -80,18 +86,42 @@ def load_animation(path, *, fps: float | None = None, lazy: bool = False) -> Ani
         from skingim.io.md2 import load_md2
 
         anim = load_md2(path)
+    elif lower.endswith(".abc"):
+        from skingim.io.alembic import load_alembic
+
+        anim = load_alembic(path, fps=_rate(fps, path))
+    elif lower.endswith(USD_SUFFIXES):
+        from skingim.io.usd import load_usd
+
+        anim = load_usd(path, fps=_rate(fps, path))
+    elif lower.endswith(".fbx"):
+        from skingim.io.fbx import load_fbx
+
+        anim = load_fbx(path, fps=_rate(fps, path))
+    elif lower.endswith((".pc2", ".mdd")):
+        from skingim.io.pointcache import load_point_cache
+
+        anim = load_point_cache(path, mesh=mesh, fps=_rate(fps, path))
     elif lower.endswith(MESH_SUFFIXES):
         V, F = read_mesh(path)
         anim = validate_frames([V], [F], [str(path)])
     else:
         raise SkingimError(f"{path}: unknown animation format (expected a folder, .tar.gz, .npz, .glb, "
-                           ".gltf, .md2, .obj, .ply, .off or .stl)")
+                           ".gltf, .md2, .abc, .usd/.usda/.usdc/.usdz, .fbx, .pc2, .mdd, .obj, .ply, .off "
+                           "or .stl)")
+    if mesh is not None and not lower.endswith((".pc2", ".mdd")):
+        raise SkingimError(f"{path}: --mesh gives the rest mesh of a point cache (.pc2, .mdd), not of "
+                           f"a {path.suffix or 'folder'} input")
     if not anim.name:
         anim.name = _stem(path)
     if fps is not None:
         anim.fps = check_fps(fps, f"{path} (--fps)")
     anim.fps = check_fps(anim.fps, str(path))
     return anim
+
+
+def _rate(fps, path: Path) -> float | None:
+    return None if fps is None else check_fps(fps, f"{path} (--fps)")
 
 
 def check_fps(value, where: str) -> float:

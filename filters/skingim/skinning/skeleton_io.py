@@ -1,7 +1,8 @@
 """Skeleton importers (libigl TGF + DMAT + per-pose .Tmat) and a versioned JSON-ready dict form.
 
-glTF skins are read by `skingim.io.load_animation`; this module covers the libigl files of the
-cow_gt_skeleton data and the project's own skeleton serialization.
+glTF, USD and FBX skins are read by `skingim.io.load_animation`; `read_skeleton` takes the skin of
+such a file as a skeleton for another animation of the same mesh. This module also covers the
+libigl files of the cow_gt_skeleton data and the project's own skeleton serialization.
 """
 
 from __future__ import annotations
@@ -285,3 +286,34 @@ def read_skeleton_json(path) -> Skeleton:
         return skeleton_from_dict(data)
     except FormatError as exc:
         raise FormatError(f"{path}: {exc}") from None
+
+
+def read_skeleton(path) -> Skeleton:
+    """A skeleton file for `skingim encode --skeleton`: a skeleton JSON (`read_skeleton_json`, with
+    the poses of every frame), or the skin of a mesh file that `skingim.io.load_animation` reads with
+    a skeleton (FBX skin clusters, glTF skins, UsdSkel, an npz with skeleton arrays).
+
+    From a mesh file the skeleton gives the bones, their weights, hierarchy and bind transforms, and
+    the skin's bind-pose mesh (`Skeleton.bind`); its R and T are None: the poses of the animation
+    being encoded are fitted to its frames for those weights (the encoder's `PoseFit`), since the
+    file's own animation, if any, is not that animation.
+
+    Raises
+    ------
+    FormatError when the file has no skin with weights.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        return read_skeleton_json(p)
+    from skingim.io import load_animation
+
+    anim = load_animation(p)
+    if anim.skeleton is None:
+        why = "; ".join(w for w in anim.warnings if "skeleton" in w or "skin" in w)
+        raise FormatError(f"{p}: no skin (bones with vertex weights) in this file"
+                          + (f" ({why})" if why else ""))
+    s = anim.skeleton
+    return Skeleton(R=None, T=None, W=s.W, names=list(s.names), parents=s.parents, rest=s.rest,
+                    bind=np.asarray(anim.rest_pose, dtype=np.float64))

@@ -9,6 +9,7 @@ frame's segment, so no per-frame array of the whole animation is held.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -107,10 +108,13 @@ def skeleton_stage(anim: Animation, s: EncodeSettings, report, decompose_params=
         if isinstance(s.skeleton, Skeleton):
             skel = s.skeleton
         else:
-            from skingim.skinning.skeleton_io import read_skeleton_json
+            from skingim.skinning.skeleton_io import read_skeleton
 
-            skel = read_skeleton_json(s.skeleton)
+            skel = read_skeleton(s.skeleton)  # a JSON, or the skin of a mesh file (poses to fit)
         source = "file"
+        if skel.bind is not None and skel.W.shape[0] == n and anim.rest is None:
+            # the skin's weights belong to its bind-pose mesh: that is the rest pose of the encoding
+            anim.rest = np.asarray(skel.bind, dtype=np.float64)
     elif anim.skeleton is not None:
         skel, source = anim.skeleton, "input"
     else:
@@ -127,8 +131,12 @@ def skeleton_stage(anim: Animation, s: EncodeSettings, report, decompose_params=
                           skel.R, skel.T)
             skel.R = skel.T = None
     if skel.W.shape[0] != n:
-        raise SkingimError(f"skeleton weights are for {skel.W.shape[0]} vertices, the animation has {n}")
-    if fit is None and open_ended:  # started from the skeleton's own poses of the first frames, if any
+        named = f"{s.skeleton}: " if isinstance(s.skeleton, str | os.PathLike) else ""
+        raise SkingimError(f"{named}skeleton weights are for {skel.W.shape[0]} vertices, "
+                           f"the animation has {n}")
+    if fit is None and (open_ended or skel.R is None):
+        # poses fitted to the frames for the weights, started from the skeleton's own poses of the
+        # first frames, if any (a skin read from a mesh file has none: `read_skeleton`)
         b = skel.W.shape[1]
         if skel.R is not None and len(skel.R) >= k:
             fit = PoseFit(anim.rest_pose, skel.W, np.arange(k), skel.R[:k], skel.T[:k])

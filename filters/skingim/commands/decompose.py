@@ -8,6 +8,7 @@ from skingim.errors import SkingimError
 
 
 def register(subparsers) -> None:
+    from skingim.commands.inputs import add_input_options
     from skingim.decompose import DecomposeParams
 
     d = DecomposeParams()
@@ -31,18 +32,19 @@ def register(subparsers) -> None:
                    help="use frame 0 as rest pose even when the input has its own rest mesh")
     p.add_argument("-o", "--output", required=True, help="skeleton JSON to write")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
+    add_input_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
 
-def _load(path: str):
+def _load(path: str, **options):
     try:
         from skingim.io import load_animation
     except ImportError:  # pragma: no cover - fallback before skingim.io existed
         load_animation = None
     if load_animation is not None:
-        return load_animation(path)
+        return load_animation(path, **options)
     import numpy as np
 
     from skingim.animation import Animation
@@ -69,10 +71,12 @@ def run(args) -> dict:
         seed=args.seed,
         smoothness=args.smoothness,
     ).validate()
-    out = claim_file(args.output, inputs=[args.path], force=args.force, create=False)
+    out = claim_file(args.output, inputs=[args.path, args.mesh], force=args.force, create=False)
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise SkingimError(f"{out}: the folder {out.parent} does not exist")
-    anim = _load(args.path)
+    from skingim.commands.inputs import input_options
+
+    anim = _load(args.path, **input_options(args))
     from skingim.io import require_surface
 
     require_surface(anim.rest_pose, anim.F, str(args.path))

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 def register(sub) -> None:
     from skingim.codec.settings import cli_arguments
+    from skingim.commands.inputs import add_input_options
 
     p = sub.add_parser("encode", help="compress a mesh animation into a .sgim stream",
                        description="Static conversion (geometry image, skeleton, skinning maps, centers "
                        "of rotation), then per frame the pose and the differential texture, video coded.")
-    p.add_argument("path", help="animation (OBJ/PLY folder, .tar.gz, .npz, .glb, ...)")
+    p.add_argument("path", help="animation (OBJ/PLY folder, .tar.gz, .npz, .glb, .abc, .usd*, .fbx, "
+                   ".pc2/.mdd, ...)")
     p.add_argument("-o", "--output", required=True, help="output .sgim file")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
+    add_input_options(p)
     cli_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     bars = p.add_mutually_exclusive_group()
@@ -36,8 +39,11 @@ def run(args) -> dict:
     settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
     settings.validate()  # before loading the input: a bad option costs nothing
     install_signal_handlers()
-    claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
-    anim = load_animation(args.path, lazy=True)  # frames read as the encoder needs them
+    claim_file(args.output, inputs=[args.path, args.skeleton, args.mesh], force=args.force)
+    from skingim.commands.inputs import input_options
+
+    # frames read as the encoder needs them
+    anim = load_animation(args.path, lazy=True, **input_options(args))
     require_surface(anim.rest_pose, anim.F, str(args.path))  # nothing to parameterize otherwise
     bar = null_progress if args.progress is False else TqdmProgress("encode", force=bool(args.progress))
     try:

@@ -6,6 +6,8 @@ from skingim.errors import SkingimError
 
 
 def register(sub) -> None:
+    from skingim.commands.inputs import add_input_options
+
     p = sub.add_parser("eval", help="error and rate of a .sgim stream against the source animation",
                        description="Per-frame symmetric Hausdorff distance (percent of each input "
                        "frame's bbox diagonal, pymeshlab both ways), KG and max vertex error with the "
@@ -17,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("input", help=".sgim file")
     p.add_argument("--frames", default=None, help="frame range A:B (default all)")
     p.add_argument("--samples", type=int, default=None, help="Hausdorff samples per direction")
+    add_input_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -96,7 +99,9 @@ def run(args) -> dict:
 
     with naming(args.input):
         preflight(args.input)
-    anim = load_animation(args.path)
+    from skingim.commands.inputs import input_options
+
+    anim = load_animation(args.path, **input_options(args))
     with naming(args.input), Decoder(args.input) as d:
         k = d.n_frames
         frames = parse_frames(args.frames, k)

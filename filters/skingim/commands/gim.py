@@ -6,6 +6,8 @@ import time
 
 
 def register(sub) -> None:
+    from skingim.commands.inputs import add_input_options
+
     p = sub.add_parser("gim", help="build the multi-chart geometry image of one frame",
                        description="Build the multi-chart geometry image (MCGIM) of one frame of a mesh "
                        "or animation; writes gim.json, gim.png and reconstructed.ply into DIR.")
@@ -16,6 +18,7 @@ def register(sub) -> None:
     p.add_argument("--normals", action="store_true", help="also write an 8-bit normal map")
     p.add_argument("--max-cost", type=float, default=None,
                    help="xatlas chart growth cost limit (larger: fewer, larger charts; xatlas default 2)")
+    add_input_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.set_defaults(func=run)
 
@@ -40,7 +43,9 @@ def run(args) -> dict:
         raise SkingimError(f"{args.path}: --width {args.width} is outside 32..1024")
     if args.max_cost is not None and not args.max_cost > 0:
         raise SkingimError(f"{args.path}: --max-cost {args.max_cost} must be positive")
-    anim = load_animation(args.path)
+    from skingim.commands.inputs import input_options
+
+    anim = load_animation(args.path, **input_options(args))
     if not 0 <= args.frame < anim.n_frames:
         raise SkingimError(f"{args.path}: frame {args.frame} out of range (the file has {anim.n_frames})")
     V, F = anim.P[args.frame], anim.F

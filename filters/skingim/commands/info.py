@@ -4,15 +4,22 @@ from __future__ import annotations
 
 
 def register(subparsers) -> None:
+    from skingim.commands.inputs import add_input_options
+
     p = subparsers.add_parser(
         "info",
         help="frames, vertices, faces, fps, bbox and topology of an animation",
         description="Print frame, vertex and face counts, fps, bounding-box diagonal and topology "
         "(components, boundary loops and edges, non-manifold edges, unreferenced vertices) of an "
-        "animation (folder or .tar.gz of OBJ/PLY frames, .npz, .glb/.gltf, .md2, or one mesh file).",
+        "animation (folder or .tar.gz of OBJ/PLY frames, .npz, .glb/.gltf, .md2, .abc, .usd/.usda/.usdc/"
+        ".usdz, .fbx, .pc2/.mdd with --mesh, or one mesh file), and what a scene file holds (meshes, "
+        "time samples, skeleton, blend shapes).",
     )
     p.add_argument("path", help="animation file or folder")
-    p.add_argument("--fps", type=float, default=None, help="override the playback rate (default: the file's)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate: overrides the file's; Alembic, USD and FBX scenes are resampled at it "
+                   "(linear in time), as are uneven MDD times (default: the file's own samples)")
+    add_input_options(p, fps=False)
     p.add_argument("--json", action="store_true", help="print one JSON object on one line")
     p.set_defaults(func=run)
 
@@ -22,7 +29,7 @@ def info(anim) -> dict:
     from skingim.topology import mesh_topology
 
     topo = mesh_topology(anim.rest_pose, anim.F)
-    return {
+    out = {
         "name": anim.name,
         "frames": anim.n_frames,
         "vertices": anim.n_vertices,
@@ -40,9 +47,19 @@ def info(anim) -> dict:
         "bones": anim.skeleton.n_bones if anim.skeleton is not None else 0,
         "warnings": list(anim.warnings),
     }
+    if anim.skeleton is not None and anim.skeleton.names:
+        out["bone_names"] = [str(x) for x in anim.skeleton.names]
+    meta = dict(anim.meta)
+    if meta:  # what a scene or cache reader found
+        out["format"] = meta.pop("format", None)
+        out["meshes"] = list(meta.pop("meshes", []))
+        out["blend_shapes"] = list(meta.pop("blend_shapes", []))
+        out["source"] = meta
+    return out
 
 
 def run(args) -> dict:
+    from skingim.commands.inputs import input_options
     from skingim.io import load_animation
 
-    return info(load_animation(args.path, fps=args.fps))
+    return info(load_animation(args.path, **input_options(args)))

@@ -18,7 +18,7 @@ import numpy as np
 
 from skingim.animation import Animation
 from skingim.errors import FormatError, SkingimError
-from skingim.io.scene import fan_triangles, frame_times, interpolate, merged_animation
+from skingim.io.scene import fan_triangles, frame_times, interpolate, merged_animation, nice_rate
 
 __all__ = ["load_alembic"]
 
@@ -55,14 +55,22 @@ def load_alembic(path, fps: float | None = None) -> Animation:
     where = str(path)
     Abc, AbcGeom = _library()
     try:
-        if path.stat().st_size == 0:
-            raise FormatError(f"{where}: empty file")
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise SkingimError(f"{where}: cannot read ({exc.strerror})") from None
+    if not head:
+        raise FormatError(f"{where}: empty file")
+    if not head.startswith((b"Ogawa", b"\x89HDF")):
+        raise FormatError(f"{where}: not an Alembic archive (neither Ogawa nor HDF5)")
+    try:
         archive = Abc.IArchive(str(path))
         top = archive.getTop()
     except SkingimError:
         raise
     except Exception as exc:  # the bindings raise RuntimeError (and Boost errors) on a bad file
-        raise FormatError(f"{where}: unreadable Alembic archive ({' '.join(str(exc).split())})") from None
+        raise FormatError(f"{where}: unreadable Alembic archive, truncated or corrupt "
+                          f"({' '.join(str(exc).split())[:160]})") from None
     try:
         return _read(archive, top, Abc, AbcGeom, where, fps)
     except SkingimError:
@@ -145,7 +153,7 @@ def _read(archive, top, Abc, AbcGeom, where: str, fps: float | None) -> Animatio
     animated = [t for t in parts_times if len(t) > 1]
     samples = np.unique(np.concatenate(animated)) if animated else times[:1]
     if len(samples) > 1 and samples[-1] > samples[0]:
-        rate = (len(samples) - 1) / (samples[-1] - samples[0])  # the archive's (mean) sample rate
+        rate = nice_rate((len(samples) - 1) / (samples[-1] - samples[0]))  # the archive's mean rate
     else:
         ts_type = meshes[0][1].getTimeSampling().getTimeSamplingType()
         tpc = ts_type.getTimePerCycle() if ts_type.isUniform() else 0.0

@@ -3,7 +3,7 @@
 The file is imported into an empty Blender scene in its own coordinates (no axis conversion, no
 unit scale: the points come out as the file stores them), then every mesh object is evaluated at
 each frame by Blender's depsgraph (skin clusters as armature deformation, blend shapes as shape
-keys, object animation and parenting), placed in world space and merged in scene order. Frames:
+keys, object animation and parenting), placed in world space and merged in the order of their names. Frames:
 the integer frames of the file's takes (the union of the imported actions' frame ranges) at the
 file's frame rate; a file without animation is one frame, its bind pose as imported. `fps`
 resamples at that rate (Blender evaluates sub-frames). Polygons are fan-triangulated.
@@ -166,7 +166,7 @@ def _actions(bpy) -> list:
 
 def _read(bpy, where: str, fps: float | None) -> Animation:
     scene = bpy.context.scene
-    objs = [ob for ob in scene.objects if ob.type == "MESH"]
+    objs = sorted((ob for ob in scene.objects if ob.type == "MESH"), key=lambda ob: ob.name)
     if not objs:
         raise SkingimError(f"{where}: no mesh in this FBX file")
     file_fps = scene.render.fps / (scene.render.fps_base or 1.0)

@@ -13,7 +13,7 @@ import numpy as np
 
 from skingim.errors import FormatError, SkingimError
 
-__all__ = ["UNIFORM_RTOL", "fan_triangles", "frame_times", "interpolate", "merged_animation"]
+__all__ = ["UNIFORM_RTOL", "fan_triangles", "frame_times", "interpolate", "merged_animation", "nice_rate"]
 
 UNIFORM_RTOL = 1e-4  # time steps within this fraction of the mean step count as evenly spaced
 
@@ -94,6 +94,12 @@ def frame_times(sample_times: list[np.ndarray], fps: float | None, where: str) -
     times = t0 + np.arange(k) / fps
     same = len(times) == len(allt) and np.allclose(times, allt, rtol=0, atol=1e-9 * max(1.0, abs(t1)))
     return (allt, False) if same else (times, True)
+
+
+def nice_rate(rate: float, digits: int = 9) -> float:
+    """A rate computed from sample times, rounded to `digits` significant digits (24.000000000000004
+    -> 24; 6 digits for times stored as float32)."""
+    return float(f"{float(rate):.{digits}g}")
 
 
 def interpolate(times: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 
 from skingim.animation import Animation, Skeleton
 from skingim.errors import FormatError, SkingimError
-from skingim.io.scene import fan_triangles, frame_times, merged_animation
+from skingim.io.scene import fan_triangles, frame_times, merged_animation, nice_rate
 
 __all__ = ["load_usd"]
 
@@ -34,6 +34,16 @@ def _library():
     except ImportError:
         raise SkingimError("reading USD needs Pixar's USD library: pip install usd-core==26.11") from None
     return Tf, Usd, UsdGeom, UsdSkel
+
+
+def _tf_message(exc) -> str:
+    """The message of a Tf error ("Error in 'f' at line n in file x : 'message'"), on one line."""
+    import re
+
+    msg = re.sub(r"pxrInternal_v\w+?::", "", " ".join(str(exc).split()))
+    parts = [p.strip(" -'") for p in re.split(r"Error in '[^']*' at line \d+ in file \S+ : ", msg)]
+    parts = [p for p in parts if p]
+    return (parts[0] if parts else msg)[:200]
 
 
 def _mat(m) -> np.ndarray:
@@ -63,8 +73,7 @@ def load_usd(path, fps: float | None = None) -> Animation:
     except SkingimError:
         raise
     except Exception as exc:  # Tf.ErrorException with the layer's parse error
-        msg = " ".join(str(exc).split())
-        raise FormatError(f"{where}: unreadable USD file ({msg[:300]})") from None
+        raise FormatError(f"{where}: unreadable USD file ({_tf_message(exc)})") from None
     if stage is None:
         raise FormatError(f"{where}: unreadable USD file")
     try:
@@ -182,7 +191,7 @@ def _sample_rate(sample_sets: list, tcps: float) -> float:
         return tcps
     allc = np.unique(np.concatenate(animated))
     step = (allc[-1] - allc[0]) / (len(allc) - 1)
-    return float(tcps / step) if step > 0 else tcps
+    return nice_rate(tcps / step) if step > 0 else tcps
 
 
 def _skinned(skin, V: np.ndarray, tc, where: str) -> np.ndarray:

@@ -14,10 +14,15 @@ APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev
 	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs \
 	xvfb xauth xdotool x11-utils x11-apps
 
+# Blender's bpy (the FBX reader, skingim.io.fbx) goes in without its dependencies: its wheel pins
+# numpy<2, which the rest of the project cannot use, and the FBX importer runs on numpy 2
+BPY := bpy==5.0.1
+
 setup: system-deps
 	$(PY) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[dev]'
+	$(VPY) -m pip install --quiet --no-deps $(BPY)
 
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:

@@ -51,7 +51,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 CACHE = RESULTS / "cache"
-EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2}  # bump on a change here
+# bump on a change here
+EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2, "scene": 1}
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
@@ -69,6 +70,10 @@ FIG3_ONLY = ("dembones_bone", "cesiumman", "riggedfigure", "sydney_md2")  # Figu
 # file read per dataset (default anim.npz); the glTF ones bring their own skeleton (the encoder then
 # skins with ORCS, its choice for authored rigs)
 SOURCES = {"cesiumman": "CesiumMan.glb", "riggedfigure": "RiggedFigure.glb", "sydney_md2": "sydney.md2"}
+# datasets also encoded from the files they ship as (skingim.io's scene readers), at the codec's
+# defaults: with the skeleton file's skin (weights + bind pose, poses fitted) and with the encoder's
+# own decomposition (None)
+SCENES = {"dembones_bone": {"source": "Bone_Anim.abc", "skeletons": ("Bone_Skin.fbx", None)}}
 DRACO_BITS = (8, 9, 10, 12)  # q8 is near 0.3 % max vertex error, q12 below 0.03 %
 SMA_BONES = (48,)  # 16 and 32 bones were further from every bound (results/ of the earlier runs)
 RESIDUAL_BITS = (6, 7, 8, 9, 10, 11, 12)
@@ -99,6 +104,7 @@ DEPS = {
     "sma": ("sma", "metrics"),
     "skinres": ("residual", "decompose", "metrics"),
     "pca": ("pca", "metrics"),
+    "scene": ("codec", "metrics"),
 }
 
 
@@ -140,9 +146,18 @@ def data_sha(dataset: str) -> str:
     return _SHA[key]
 
 
+def _file_sha(dataset: str, name: str) -> str:
+    key = ("file", dataset, name)
+    if key not in _SHA:
+        _SHA[key] = hashlib.sha256((datasets_dir() / dataset / name).read_bytes()).hexdigest()
+    return _SHA[key]
+
+
 def cache_path(kind: str, params: dict) -> Path:
+    files = {n: _file_sha(params["dataset"], n) for n in (params.get("source"), params.get("skeleton")) if n}
     key = json.dumps({"kind": kind, "params": params, "code": code_version(kind),
-                      "data": data_sha(params["dataset"])}, sort_keys=True)
+                      "data": data_sha(params["dataset"]), **({"files": files} if files else {})},
+                     sort_keys=True)
     return CACHE / f"{kind}-{params['dataset']}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pkl"
 
 
@@ -342,6 +357,42 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
     return out
 
 
+def job_scene(dataset: str, source: str, skeleton: str | None = None, frames: int | None = None) -> dict:
+    """The codec at its defaults on a dataset read from the file it ships as (`source`, any format
+    `skingim.io.load_animation` reads), with `skeleton` (a file whose skin gives the weights and bind
+    pose, the poses fitted to the frames) or the encoder's own decomposition; measured against that
+    same reading of the source (its frames, coordinates and rate)."""
+    from skingim.animation import Animation
+    from skingim.decoder import Decoder
+    from skingim.encoder import encode_animation
+    from skingim.io import load_animation
+    from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
+
+    a = load_animation(datasets_dir() / dataset / source)
+    if frames is not None and frames < a.n_frames:
+        a = Animation(P=a.P[:frames], F=a.F, fps=a.fps, name=a.name, rest=a.rest)
+    kw = {} if skeleton is None else {"skeleton": str(datasets_dir() / dataset / skeleton)}
+    out: dict = {"source": source, "skeleton": skeleton, "fps": a.fps, "frames": a.n_frames,
+                 "meta": dict(a.meta)}
+    with tempfile.TemporaryDirectory(prefix="skingim-repro-") as tmp:
+        path = Path(tmp) / "x.sgim"
+        t0 = time.perf_counter()
+        summary = encode_animation(a, path, **kw)
+        out["seconds_encode"] = time.perf_counter() - t0
+        out["summary"] = {k: v for k, v in summary.items() if k != "output"}
+        with Decoder(path) as d:
+            decoded = np.stack([np.asarray(Y, dtype=np.float64) for Y in d.frames()])
+            faces = d.faces
+    ids = hd_frame_ids(a.n_frames)
+    out["hd"] = hd_rows(a, iter(decoded), faces, ids)
+    out.update(summarize_hd(a, out["hd"]))
+    if decoded.shape == a.P.shape:
+        out["vertex_max_pct"] = max_vertex_error_pct(a.P, decoded, per_frame=True)
+        out["vertex_mean_pct"] = mean_vertex_error_pct(a.P, decoded, per_frame=True)
+        out["kg"] = kg_error(a.P, decoded)
+    return out
+
+
 def job_draco(dataset: str, bits: int, frames: int | None = None) -> dict:
     from evaluation.baselines.draco import draco_animation
 
@@ -421,7 +472,7 @@ def job_pca(dataset: str, frames: int | None = None, components=PCA_COMPONENTS, 
 
 
 JOBS = {"decomp": job_decomp, "ours": job_ours, "draco": job_draco, "sma": job_sma, "skinres": job_skinres,
-        "pca": job_pca}
+        "pca": job_pca, "scene": job_scene}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -434,6 +485,8 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
         base = {"dataset": ds, "frames": frames}
         if load(ds).skeleton is None:
             p1.append(("decomp", dict(base)))
+        for skel in SCENES.get(ds, {}).get("skeletons", ()):
+            p2.append(("scene", {**base, "source": SCENES[ds]["source"], "skeleton": skel}))
         full = ds in FULL
         widths = [w for w in WIDTHS if full or w < WIDTHS_WIDE_ONLY_FULL]
         if ds in FIG3_ONLY:

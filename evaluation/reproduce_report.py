@@ -81,6 +81,21 @@ def _ours_row(ds, params, res, anim) -> dict:
             "kg": res.get("kg"), **hd}
 
 
+def _scene_row(ds, params, res) -> dict:
+    s = res["summary"]
+    how = f"{params['skeleton']} skeleton" if params.get("skeleton") else "decomposition"
+    keep = ("vertex_max_pct", "vertex_mean_pct", "kg", "hd_frames", "hd_mean_pct", "hd_max_pct",
+            "hd_max_max_pct", "hd_distortion")
+    return {"dataset": ds, "method": "ours", "group": f"ours: from {params['source']}, {how}",
+            "label": f"defaults, {s['bones']} bones", "width": s["width"], "height": s["height"],
+            "codec": s["codec"], "bpvf": s["bpvf_total"], "bpvf_stream": s["bpvf_stream"],
+            "total_bytes": s["bytes_total"], "ratio_rest_vs_ply": s["ratio_rest_vs_ply"],
+            "ratio_stream_vs_ply": s["ratio_stream_vs_ply"], "seconds": res.get("seconds"),
+            "source": params["source"], "skeleton": params.get("skeleton"), "frames": res["frames"],
+            "fps": res["fps"], "bones": s["bones"], "skinning": s["skinning"],
+            **{k: res.get(k) for k in keep}}
+
+
 def _same_row(ds, method, group, label, r) -> dict:
     keep = ("bpvf", "total_bytes", "ratio_vs_ply", "vertex_max_pct", "vertex_mean_pct", "kg", "hd_frames",
             "hd_mean_pct", "hd_max_pct", "hd_max_max_pct", "hd_distortion")
@@ -96,8 +111,11 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
         if res is None:
             continue
         ds = p["dataset"]
-        anim = R.load(ds, frames)
         raw[(kind, json.dumps(p, sort_keys=True))] = res
+        if kind == "scene":  # measured against its own reading of the source: no npz needed
+            rows.append(_scene_row(ds, p, res))
+            continue
+        anim = R.load(ds, frames)
         if kind == "ours":
             rows.append(_ours_row(ds, p, res, anim))
             if "hd_skin" in res:
@@ -489,6 +507,20 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
               "(`hausdorff_distortion`, on the measured frames). Our ratio is interpolated (log-log) "
               "along our width curve at the SMA row's HD distortion, so both sides use the same metric; "
               "ratios count everything (rest package included) against k binary PLY frames.\n\n" + t2)
+    # ---- inputs as they ship (scene readers)
+    scene = [r for r in rows if r.get("source")]
+    if scene:
+        md.append("## Inputs as they ship: the scene readers\n")
+        md.append("The codec at its defaults on animations read from the files they ship as "
+                  "(`skingim.io`: Alembic through PyAlembic, FBX through Blender's importer), with the "
+                  "skin of the dataset's own FBX as `--skeleton` (its weights and bind pose; the poses "
+                  "fitted to the frames) and with the encoder's own decomposition. Errors against the same "
+                  "reading of the source (the archive's transform applied, its own time sampling).\n")
+        md.append(md_table(["data", "source", "skeleton", "frames", "fps", "bones", "skinning", "bytes",
+                            "bpvf", "max vertex error %", "avg max HD %", "max HD %"],
+                           [[r["dataset"], r["source"], r["skeleton"] or "decomposition", r["frames"],
+                             r["fps"], r["bones"], r["skinning"], r["total_bytes"], r["bpvf"],
+                             r["vertex_max_pct"], r["hd_max_pct"], r["hd_max_max_pct"]] for r in scene]))
     # ---- RD curves and summary
     md.append("## Rate-distortion\n")
     md.append("Our curves: `--target-error` from 0.5 down to 0.01 % at the encoder's default width, one "

@@ -378,3 +378,14 @@ def test_malformed_input(case, tmp_path, monkeypatch, capfd):
     assert token in lines[0], lines[0]
     assert out == ""
     assert _snapshot(tmp_path) == before
+
+
+def test_make_setup_installs_the_bpy_the_reader_names():
+    """bpy is installed by the Makefile (--no-deps: its wheel pins numpy<2), the others by pyproject."""
+    from skingim.io.fbx import BPY_PIN
+
+    root = Path(__file__).resolve().parent.parent
+    make = (root / "Makefile").read_text()
+    assert f"BPY := {BPY_PIN}" in make and "--no-deps $(BPY)" in make
+    deps = (root / "pyproject.toml").read_text()
+    assert '"usd-core==26.11"' in deps and '"alembic3d==1.8.12.1"' in deps

@@ -128,7 +128,8 @@ class EncodeSettings:
                       "int", 1, 512, group="skeleton")
     skeleton: Any = _opt(
         None, "Skeleton file",
-        "skeleton JSON (skingim decompose -o) used instead of decomposing; empty: decompose",
+        "skeleton JSON (skingim decompose -o) used instead of decomposing, or a file with a skin "
+        "(FBX, glTF, USD) whose weights and bind pose are used, the poses fitted; empty: decompose",
         "file", group="skeleton")
     skinning: str = _opt(
         "auto", "Skinning",

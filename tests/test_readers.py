@@ -116,6 +116,21 @@ def test_fbx_skin_clusters_and_animation(tmp_path):
     assert np.abs(_lbs(s, a.rest) - a.P).max() < 1e-5
 
 
+def test_info_of_an_fbx_prints_one_json_line(tmp_path, monkeypatch, capfd):
+    """Blender prints from C on stdout and stderr: the reader silences it."""
+    import json
+
+    R.write_fbx(tmp_path / "s.fbx", k=3)
+    monkeypatch.chdir(tmp_path)
+    capfd.readouterr()
+    assert main(["info", "s.fbx", "--json"]) == 0
+    out, err = capfd.readouterr()
+    assert out.count("\n") == 1 and err == ""
+    r = json.loads(out)
+    assert (r["frames"], r["vertices"], r["bones"], r["format"]) == (3, 16, 2, "FBX")
+    assert r["bone_names"] == ["b0", "b1"] and r["source"]["bind_poses"] == 1
+
+
 def test_fbx_blend_shapes_and_resampling(tmp_path):
     ref = R.write_fbx(tmp_path / "b.fbx", k=5, fps=30, blend=True)
     a = load_animation(tmp_path / "b.fbx")
@@ -207,6 +222,7 @@ def test_dembones_alembic_and_fbx_skin(datasets):
     assert _triangles(a.F) == _triangles(npz_faces[:, ::-1])  # the same triangles, rewound CCW
     s = load_animation(d / "Bone_Skin.fbx")
     assert s.n_frames == 1 and s.skeleton is not None and s.skeleton.W.shape == (754, 6)
+    assert s.meta["bind_poses"] == 1 and s.meta["armatures"] == ["Armature"]
     assert sorted(s.skeleton.names) == [f"joint{j}" for j in range(1, 7)]
     assert np.allclose(s.skeleton.W.sum(axis=1), 1.0) and (s.skeleton.W > 0).sum(axis=1).max() <= 6
     assert np.abs(s.rest - a.P[0]).max() < 1e-3  # the skin's bind mesh is the archive's first frame

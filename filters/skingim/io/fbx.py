@@ -38,31 +38,44 @@ __all__ = ["load_fbx", "import_bpy", "quiet_output"]
 BPY_PIN = "bpy==5.0.1"
 
 
-@contextlib.contextmanager
-def quiet_output():
-    """File descriptors 1 and 2 to /dev/null for the duration (Blender prints from C)."""
-    for stream in (sys.stdout, sys.stderr):
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
         with contextlib.suppress(Exception):
             stream.flush()
+    with contextlib.suppress(Exception):  # C stdio buffers too (Blender's printf)
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+
+
+@contextlib.contextmanager
+def quiet_output():
+    """Output of the block discarded: Python's sys.stdout / sys.stderr (the importer prints) and file
+    descriptors 1 and 2 (Blender prints from C)."""
+    import io
+
+    _flush()
     saved = []
     try:
         null = os.open(os.devnull, os.O_WRONLY)
     except OSError:
-        yield
-        return
+        null = None
     try:
-        for fd in (1, 2):
+        for fd in (1, 2) if null is not None else ():
             try:
                 saved.append((fd, os.dup(fd)))
                 os.dup2(null, fd)
             except OSError:
                 pass
-        yield
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            yield
     finally:
+        _flush()  # what C or an unredirected stream buffered goes to /dev/null, not after the block
         for fd, copy in saved:
             os.dup2(copy, fd)
             os.close(copy)
-        os.close(null)
+        if null is not None:
+            os.close(null)
 
 
 def import_bpy():
@@ -105,7 +118,7 @@ def load_fbx(path, fps: float | None = None) -> Animation:
         raise FormatError(f"{where}: not a binary FBX file" + (" (ASCII FBX is not read: save it as binary)"
                                                                 if ascii_fbx else ""))
     bpy = import_bpy()
-    unit = _unit_scale(path, where)
+    unit, binds = _file_facts(path, where)
     with quiet_output():
         bpy.ops.wm.read_factory_settings(use_empty=True)
         try:
@@ -122,7 +135,9 @@ def load_fbx(path, fps: float | None = None) -> Animation:
         raise FormatError(f"{where}: unreadable FBX ({error[:200]})")
     try:
         with quiet_output():
-            return _read(bpy, where, fps)
+            anim = _read(bpy, where, fps)
+        anim.meta["bind_poses"] = binds
+        return anim
     except SkingimError:
         raise
     except Exception as exc:
@@ -133,8 +148,9 @@ def load_fbx(path, fps: float | None = None) -> Animation:
             bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def _unit_scale(path: Path, where: str) -> float:
-    """The file's UnitScaleFactor, read by Blender's own FBX parser (the importer's first step)."""
+def _file_facts(path: Path, where: str) -> tuple[float, int]:
+    """The file's UnitScaleFactor and its number of bind poses, read by Blender's own FBX parser
+    (the importer's first step, done here to undo the unit scale)."""
     from io_scene_fbx import import_fbx, parse_fbx
 
     try:
@@ -151,7 +167,10 @@ def _unit_scale(path: Path, where: str) -> float:
     unit = float(import_fbx.elem_props_get_number(props, b"UnitScaleFactor", 1.0))
     if not np.isfinite(unit) or unit <= 0:
         raise FormatError(f"{where}: FBX UnitScaleFactor {unit:g} is not a positive number")
-    return unit
+    objects = import_fbx.elem_find_first(root, b"Objects")
+    binds = sum(1 for e in (objects.elems if objects is not None else [])
+                if e.id == b"Pose" and len(e.props) > 2 and e.props[2] == b"BindPose")
+    return unit, binds
 
 
 def _actions(bpy) -> list:

@@ -50,11 +50,13 @@ def rot_z(deg: float) -> np.ndarray:
 
 
 def write_alembic(path, k: int = 6, times: np.ndarray | None = None) -> dict:
-    """Two meshes: /move/bar (the bar, bent, under an Xform translating by (0.1 f, 0, 0.5)) and
+    """Two meshes: /move/bar (the bar, bent, under an Xform turning it about z by 10 f degrees and
+    moving it by (0.1 f, 0, 0.5)) and
     /still (a quad at x = 10, one sample). Uniform 24 fps from 1/24, k samples, unless `times`
     (acyclic, one sample each).
 
-    Returns {"P": (k,n,3) world positions of bar then quad, "F": CCW triangles, "times": (k,)}
+    Returns {"P": (k,n,3) world positions of bar then quad, "F": CCW triangles, "times": (k,),
+    "local": (k,16,3) the bar's own points, "R" (k,3,3), "t" (k,3) its Xform}
     """
     import alembic3d.Abc as Abc
     import alembic3d.AbcCoreAbstract as C
@@ -81,9 +83,12 @@ def write_alembic(path, k: int = 6, times: np.ndarray | None = None) -> dict:
     cw = Q[:, [0, 3, 2, 1]]  # Alembic winds clockwise (first corner kept: the same fan diagonals)
     idx = _ints(imath, cw.ravel())
     cnt = _ints(imath, [4] * len(Q))
+    Rs, ts_ = [rot_z(10.0 * f) for f in range(k)], [np.array([0.1 * f, 0.0, 0.5]) for f in range(k)]
     for f in range(k):
         xs = G.XformSample()
-        xs.setTranslation(imath.V3d(0.1 * f, 0.0, 0.5))
+        M = np.eye(4)
+        M[:3, :3], M[3, :3] = Rs[f].T, ts_[f]  # Imath's row-vector convention: p' = [p 1] M
+        xs.setMatrix(imath.M44d(*[tuple(float(x) for x in row) for row in M]))
         xf.getSchema().set(xs)
         mesh.getSchema().set(G.OPolyMeshSchemaSample(_v3f(imath, P[f]), idx, cnt))
     Vq = np.array([[10, 0, 0], [11, 0, 0], [11, 1, 0], [10, 1, 0]], dtype=np.float64)
@@ -91,10 +96,11 @@ def write_alembic(path, k: int = 6, times: np.ndarray | None = None) -> dict:
     still.getSchema().set(G.OPolyMeshSchemaSample(_v3f(imath, Vq), _ints(imath, [0, 3, 2, 1]),
                                                   _ints(imath, [4])))
     del mesh, still, xf, arch  # the archive is written when the objects go
-    Pw = np.concatenate([P + np.array([0.1, 0, 0]) * np.arange(k)[:, None, None] + [0, 0, 0.5],
-                         np.repeat(Vq[None], k, axis=0)], axis=1)
+    moved = np.stack([P[f] @ Rs[f].T + ts_[f] for f in range(k)])
+    Pw = np.concatenate([moved, np.repeat(Vq[None], k, axis=0)], axis=1)
     F = np.concatenate([fan(Q), np.array([[16, 17, 18], [16, 18, 19]])])
-    return {"P": Pw, "F": F, "times": np.asarray(times, dtype=np.float64)}
+    return {"P": Pw, "F": F, "times": np.asarray(times, dtype=np.float64), "local": P,
+            "R": np.stack(Rs), "t": np.stack(ts_)}
 
 
 def _v3f(imath, X):
@@ -117,8 +123,8 @@ def _ints(imath, values):
 
 
 def write_usd_points(path, k: int = 5) -> dict:
-    """/root (an Xform translating by (0.1 f, 0, 0) at time code f) / bar (time-sampled points, the
-    bent bar), time codes 1..k at 24 per second."""
+    """/root (an Xform turning about z by 10 f degrees, then moving by (0.1 f, 0, 0), at time code
+    f + 1) / bar (time-sampled points, the bent bar), time codes 1..k at 24 per second."""
     from pxr import Gf, Usd, UsdGeom, Vt
 
     V, Q = bar()
@@ -129,14 +135,16 @@ def write_usd_points(path, k: int = 5) -> dict:
     st.SetEndTimeCode(k)
     xf = UsdGeom.Xform.Define(st, "/root")
     op = xf.AddTranslateOp()
+    rz = xf.AddRotateZOp()  # xformOpOrder [translate, rotateZ]: p' = T (Rz p)
     m = UsdGeom.Mesh.Define(st, "/root/bar")
     m.GetFaceVertexCountsAttr().Set(Vt.IntArray([4] * len(Q)))
     m.GetFaceVertexIndicesAttr().Set(Vt.IntArray(Q.ravel().tolist()))
     for f in range(k):
         op.Set(Gf.Vec3d(0.1 * f, 0, 0), f + 1)
+        rz.Set(10.0 * f, f + 1)
         m.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P[f].astype(np.float32)), f + 1)
     st.GetRootLayer().Save()
-    return {"P": P + np.array([0.1, 0, 0]) * np.arange(k)[:, None, None], "F": fan(Q)}
+    return {"P": np.stack([P[f] @ rot_z(10.0 * f).T + [0.1 * f, 0, 0] for f in range(k)]), "F": fan(Q)}
 
 
 def write_usd_skel(path, k: int = 5) -> dict:

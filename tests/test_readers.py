@@ -56,9 +56,14 @@ def test_alembic_uneven_times_resampled_linearly(tmp_path):
         load_animation(tmp_path / "u.abc")
     a = load_animation(tmp_path / "u.abc", fps=10)
     assert a.n_frames == 7 and a.fps == 10.0 and a.meta["resampled"]
-    # t = 0.2 lies 2/3 of the way from the sample at 0.1 to the one at 0.25
-    want = ref["P"][1] + (2 / 3) * (ref["P"][2] - ref["P"][1])
-    assert np.abs(a.P[2] - want).max() < F32
+    # t = 0.2 lies 2/3 of the way from the sample at 0.1 to the one at 0.25: the points and the Xform
+    # matrix are each interpolated there, then the matrix is applied
+    u = 2 / 3
+    local = (1 - u) * ref["local"][1] + u * ref["local"][2]
+    lin = (1 - u) * ref["R"][1] + u * ref["R"][2]
+    move = (1 - u) * ref["t"][1] + u * ref["t"][2]
+    assert np.abs(a.P[2, :16] - (local @ lin.T + move)).max() < F32
+    assert np.abs(a.P[2, 16:] - ref["P"][2, 16:]).max() < F32  # the static quad
     assert np.abs(a.P[3] - ref["P"][3]).max() < F32  # t = 0.3 is a sample
 
 
@@ -203,6 +208,48 @@ def test_info_and_encode_take_the_mesh_option(tmp_path, monkeypatch, capfd):
     assert (r["frames"], r["vertices"], r["fps"], r["format"], r["has_rest"]) == (3, 16, 12.0, "PC2", True)
     assert main(["info", "c.pc2"]) == 2  # no mesh beside it
     assert "give its mesh with --mesh" in capfd.readouterr().err
+
+
+def _encode_input(fmt: str, w: Path) -> list[str]:
+    """A small animation of format `fmt` in w; the encode arguments that read it."""
+    if fmt == "abc":
+        R.write_alembic(w / "a.abc")
+        return ["a.abc"]
+    if fmt == "usdc":
+        from pxr import Usd
+
+        R.write_usd_skel(w / "s.usda")
+        Usd.Stage.Open(str(w / "s.usda")).Export(str(w / "s.usdc"))
+        return ["s.usdc"]
+    if fmt == "fbx":
+        R.write_fbx(w / "s.fbx", k=6)
+        return ["s.fbx"]
+    V, Q = R.bar()
+    _pc2(w / "c.pc2", R.bend(V, 6))
+    _obj(w / "rest.obj", V, Q)
+    return ["c.pc2", "--mesh", "rest.obj", "--fps", "24"]
+
+
+@pytest.mark.parametrize("fmt", ["abc", "usdc", "fbx", "pc2"])
+def test_encode_reads_every_format(fmt, tmp_path, monkeypatch, capfd):
+    import json
+
+    from skingim.decoder import Decoder
+    from skingim.metrics import max_vertex_error_pct
+
+    monkeypatch.chdir(tmp_path)
+    args = _encode_input(fmt, tmp_path)
+    capfd.readouterr()
+    assert main(["encode", *args, "-o", "o.sgim", "--json", "--no-progress"]) == 0
+    r = json.loads(capfd.readouterr().out)
+    src = load_animation(args[0], **({"mesh": "rest.obj", "fps": 24} if fmt == "pc2" else {}))
+    assert (r["frames"], r["vertices"]) == (src.n_frames, src.n_vertices)
+    # the input's own skeleton (UsdSkel, FBX skin) is used, skinned by ORCS; the others decompose
+    assert r["skinning"] == ("orcs" if fmt in ("usdc", "fbx") else "lbs")
+    with Decoder("o.sgim") as d:
+        Y = np.stack([np.asarray(f, dtype=np.float64) for f in d.frames()])
+        assert d.fps == pytest.approx(src.fps)  # the source's rate (PC2: from --fps)
+    assert max_vertex_error_pct(src.P, Y, per_frame=True) < 0.3
 
 
 # ---------------------------------------------------------------------------------------------

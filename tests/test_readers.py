@@ -370,6 +370,30 @@ def _fbx_file(w: Path, name: str, cut: float | None = None):
         (w / name).write_bytes(data[: int(len(data) * cut)])
 
 
+def _fbx_armature_only(w: Path):
+    from skingim.io.fbx import import_bpy, quiet_output
+
+    bpy = import_bpy()
+    with quiet_output():
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        ao = bpy.data.objects.new("rig", bpy.data.armatures.new("rig"))
+        bpy.context.scene.collection.objects.link(ao)
+        bpy.context.view_layer.objects.active = ao
+        bpy.ops.object.mode_set(mode="EDIT")
+        b = ao.data.edit_bones.new("b")
+        b.head, b.tail = (0, 0, 0), (0, 1, 0)
+        bpy.ops.object.mode_set(mode="OBJECT")
+        bpy.ops.export_scene.fbx(filepath=str(w / "rig.fbx"))
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def _skin_for_another_mesh(w: Path):
+    R.write_fbx(w / "s.fbx", k=2)  # 16 vertices
+    V, Q = R.bar(5)  # 20 vertices
+    _pc2(w / "c.pc2", R.bend(V, 3))
+    _obj(w / "c.obj", V, Q)
+
+
 def _pc2_bad(w: Path, **kw):
     V, Q = R.bar()
     P = R.bend(V, 3)
@@ -397,13 +421,16 @@ CASES = {
         str(w / "p.usda")).Export(str(w / "p.usdc")), (w / "x.usdc").write_bytes((w / "p.usdc").read_bytes()[:500]),
         (w / "p.usda").unlink(), (w / "p.usdc").unlink()), ["info", "x.usdc"], "x.usdc: unreadable USD file"),
     "usd_nan": (_usd_nan, ["info", "n.usda"], "n.usda (frame 0): vertex 0 has a NaN"),
-    "usd_no_points": (_usd_no_points, ["info", "np.usda"], "np.usda"),
+    "usd_no_points": (_usd_no_points, ["info", "np.usda"], "np.usda: no UsdGeom Mesh with points and faces (/m empty)"),
     "usd_no_mesh": (lambda w: (w / "s.usda").write_text('#usda 1.0\ndef Xform "a" {}\n'), ["info", "s.usda"],
                     "s.usda: no UsdGeom Mesh"),
     # FBX
     "fbx_text": (lambda w: (w / "x.fbx").write_text("; FBX 7.4.0 project file\n"), ["info", "x.fbx"],
                  "x.fbx: not a binary FBX file (ASCII FBX"),
     "fbx_truncated": (lambda w: _fbx_file(w, "t.fbx", 0.6), ["info", "t.fbx"], "t.fbx: unreadable FBX"),
+    "fbx_no_mesh": (_fbx_armature_only, ["info", "rig.fbx"], "rig.fbx: no mesh in this FBX file"),
+    "fbx_skin_of_another_mesh": (_skin_for_another_mesh, ["encode", "c.pc2", "--skeleton", "s.fbx", "-o", "o.sgim", "--no-progress"],
+                                 "s.fbx: skeleton weights are for 16 vertices, the animation has 20"),
     "fbx_skeleton_without_skin": (lambda w: (_pc2_bad(w), (w / "g.fbx").write_bytes(b"Kaydara FBX Binary  \0" + b"\0" * 40)),
                                   ["encode", "c.pc2", "--skeleton", "g.fbx", "-o", "o.sgim", "--no-progress"], "g.fbx"),
     # point caches

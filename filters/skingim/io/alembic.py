@@ -126,13 +126,20 @@ def _read(archive, top, Abc, AbcGeom, where: str, fps: float | None) -> Animatio
         for s, smp in enumerate(samples):
             pos = smp.getPositions()
             V = np.array(pos, dtype=np.float64).reshape(-1, 3) if pos is not None else np.zeros((0, 3))
+            if s == 0 and len(V) == 0:
+                Fs.append(np.zeros((0, 3), dtype=np.int64))
+                Ps.append(V)
+                break
             if s == 0 or changing:
                 counts = np.array(smp.getFaceCounts(), dtype=np.int64)
                 idx = np.array(smp.getFaceIndices(), dtype=np.int64)
                 Fs.append(fan_triangles(counts, idx, f"{mwhere} (sample {s})", len(V), reverse=True))
             Ps.append(V)
+        if len(Ps[0]) == 0:
+            warnings.append(f"{mwhere}: empty mesh (no vertices), skipped")
+            continue
         if not changing:
-            if len(Fs[0]) == 0 or len(Ps[0]) == 0:
+            if len(Fs[0]) == 0:
                 warnings.append(f"{mwhere}: empty mesh (no vertices or no faces), skipped")
                 continue
             counts = {len(V) for V in Ps}
@@ -158,6 +165,9 @@ def _read(archive, top, Abc, AbcGeom, where: str, fps: float | None) -> Animatio
         ts_type = meshes[0][1].getTimeSampling().getTimeSamplingType()
         tpc = ts_type.getTimePerCycle() if ts_type.isUniform() else 0.0
         rate = 1.0 / tpc if tpc and tpc > 0 else 30.0
+    if not parts:
+        raise SkingimError(f"{where}: no polygon mesh with faces in this Alembic archive "
+                           f"({'; '.join(w.split(': ', 1)[1] for w in warnings[:2])})")
     anim = merged_animation(parts, fps if fps is not None else rate, where)
     anim.warnings.extend(warnings)
     anim.meta = {"format": "Alembic", "meshes": names, "time_samples": int(len(samples)),

@@ -134,7 +134,7 @@ def _read(stage, Usd, UsdGeom, UsdSkel, where: str, fps: float | None) -> Animat
     times, resampled = frame_times(sample_sets, fps, where)
     codes = [Usd.TimeCode(float(t) * tcps) for t in times]
 
-    parts, names, warnings = [], [], []
+    parts, names, warnings, empty = [], [], [], []
     skel_parts = []  # per part: (sq, target, offset, n) or None
     offset = 0
     for m in meshes:
@@ -148,6 +148,8 @@ def _read(stage, Usd, UsdGeom, UsdSkel, where: str, fps: float | None) -> Animat
         for f, tc in enumerate(codes):
             pts = m.GetPointsAttr().Get(tc)
             V = np.array(pts, dtype=np.float64).reshape(-1, 3) if pts is not None else np.zeros((0, 3))
+            if f == 0 and len(V) == 0:
+                break
             if f == 0 or varying:
                 counts = m.GetFaceVertexCountsAttr().Get(tc)
                 idx = m.GetFaceVertexIndicesAttr().Get(tc)
@@ -160,13 +162,16 @@ def _read(stage, Usd, UsdGeom, UsdSkel, where: str, fps: float | None) -> Animat
                 M = _mat(UsdGeom.XformCache(tc).GetLocalToWorldTransform(prim))
                 V = V @ M[:3, :3] + M[3, :3]
             Ps.append(V)
-        if len(Ps[0]) == 0 or len(Fs[0]) == 0:
+        if not Ps or len(Fs[0]) == 0:
             warnings.append(f"{mwhere}: empty mesh (no points or no faces), skipped")
+            empty.append(str(prim.GetPath()))
             continue
         parts.append({"name": str(prim.GetPath()), "P": Ps, "F": Fs if varying else Fs[0]})
         names.append(str(prim.GetPath()))
         skel_parts.append(None if skin is None else (skin, offset, len(Ps[0])))
         offset += len(Ps[0])
+    if not parts:
+        raise SkingimError(f"{where}: no UsdGeom Mesh with points and faces ({', '.join(empty[:3])} empty)")
     anim = merged_animation(parts, fps if fps is not None else sample_rate, where)
     anim.warnings.extend(warnings)
     blend = sorted({str(p.GetPath()) for p in stage.Traverse() if p.IsA(UsdSkel.BlendShape)})

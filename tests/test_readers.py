@@ -479,3 +479,34 @@ def test_make_setup_installs_the_bpy_the_reader_names():
     assert f"BPY := {BPY_PIN}" in make and "--no-deps $(BPY)" in make
     deps = (root / "pyproject.toml").read_text()
     assert '"usd-core==26.11"' in deps and '"alembic3d==1.8.12.1"' in deps
+
+
+def test_dembones_alembic_as_blender_reads_it(datasets):
+    """An independent reading of Bone_Anim.abc: Blender's Alembic importer (its own Alembic build),
+    frame by frame in world space, its Z-up conversion undone (Blender (x, y, z) = Alembic (x, -z, y))."""
+    from skingim.io.fbx import import_bpy, quiet_output
+
+    path = datasets / "dembones_bone" / "Bone_Anim.abc"
+    ours = load_animation(path)
+    bpy = import_bpy()
+    frames = (1, 2, 200, 400)
+    with quiet_output():
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.ops.wm.alembic_import(filepath=str(path), as_background_job=False)
+        scene = bpy.context.scene
+        fps = scene.render.fps / scene.render.fps_base
+        ob = next(o for o in scene.objects if o.type == "MESH")
+        got = []
+        for f in frames:
+            scene.frame_set(f)
+            ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+            me = ev.to_mesh()
+            co = np.zeros(3 * len(me.vertices))
+            me.vertices.foreach_get("co", co)
+            M = np.array(ev.matrix_world)
+            got.append(co.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
+            ev.to_mesh_clear()
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    blender = np.stack(got)[..., [0, 2, 1]] * [1, 1, -1]
+    assert fps == 24.0  # Blender takes the archive's rate too
+    assert np.abs(blender - ours.P[np.array(frames) - 1]).max() < 1e-6

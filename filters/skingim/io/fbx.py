@@ -3,10 +3,11 @@
 The file is imported into an empty Blender scene in its own coordinates (no axis conversion, no
 unit scale: the points come out as the file stores them), then every mesh object is evaluated at
 each frame by Blender's depsgraph (skin clusters as armature deformation, blend shapes as shape
-keys, object animation and parenting), placed in world space and merged in the order of their names. Frames:
-the integer frames of the file's takes (the union of the imported actions' frame ranges) at the
-file's frame rate; a file without animation is one frame, its bind pose as imported. `fps`
-resamples at that rate (Blender evaluates sub-frames). Polygons are fan-triangulated.
+keys, object animation and parenting), placed in world space and merged in the order of their
+names. Frames: the integer frames of the file's takes (the union of the imported actions' frame
+ranges) at the file's frame rate; a file without animation is one frame, its bind pose as
+imported. `fps` resamples at that rate (Blender evaluates sub-frames). Polygons are
+fan-triangulated.
 
 Skins: when every mesh is deformed by armatures (and its shape keys, if any, are not animated) the
 bones are kept in `Animation.skeleton`, as the glTF reader keeps skins: `rest` is the undeformed

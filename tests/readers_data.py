@@ -196,83 +196,39 @@ def write_usd_skel(path, k: int = 5) -> dict:
 # FBX (Blender's exporter, bpy)
 
 
-def write_fbx(path, k: int = 5, fps: int = 30, blend: bool = False) -> dict:
-    """The bar skinned to bones b0 (x 0..1.5) and b1 (1.5..3, turning about z by 0.2 rad a frame),
-    weights w1 = x / 3, at `fps`, frames 1..k; with `blend`, a second mesh "blob" (a quad at x = 10)
-    with a shape key "lift" raising one vertex by 0..1. Written by Blender's FBX exporter in its own
-    axes (axis conversion off). Returns what Blender evaluates at each frame (world space)."""
-    from skingim.io.fbx import import_bpy, quiet_output
+def _blender(job: str, *args) -> dict:
+    """Run a job of tests/blender_jobs.py in a child process (Blender's libraries clash with
+    pymeshlab's in one process: `skingim.io.fbx.run_blender`)."""
+    from pathlib import Path
 
-    bpy = import_bpy()
-    V, Q = bar()
-    with quiet_output():
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        sc = bpy.context.scene
-        sc.render.fps = fps
-        sc.render.fps_base = 1.0
-        sc.frame_start, sc.frame_end = 1, k
-        me = bpy.data.meshes.new("bar")
-        me.from_pydata(V.tolist(), [], Q.tolist())
-        me.update()
-        ob = bpy.data.objects.new("bar", me)
-        sc.collection.objects.link(ob)
-        arm = bpy.data.armatures.new("rig")
-        ao = bpy.data.objects.new("rig", arm)
-        sc.collection.objects.link(ao)
-        bpy.context.view_layer.objects.active = ao
-        bpy.ops.object.mode_set(mode="EDIT")
-        b0 = arm.edit_bones.new("b0")
-        b0.head, b0.tail = (0, 0.5, 0.5), (1.5, 0.5, 0.5)
-        b1 = arm.edit_bones.new("b1")
-        b1.head, b1.tail = (1.5, 0.5, 0.5), (3, 0.5, 0.5)
-        b1.parent = b0
-        bpy.ops.object.mode_set(mode="OBJECT")
-        ob.parent = ao
-        mod = ob.modifiers.new("skin", "ARMATURE")
-        mod.object = ao
-        g0, g1 = ob.vertex_groups.new(name="b0"), ob.vertex_groups.new(name="b1")
-        w1 = V[:, 0] / 3.0
-        for i in range(len(V)):
-            if w1[i] < 1:
-                g0.add([i], float(1 - w1[i]), "REPLACE")
-            if w1[i] > 0:
-                g1.add([i], float(w1[i]), "REPLACE")
-        pb = ao.pose.bones["b1"]
-        pb.rotation_mode = "XYZ"
-        for f in range(1, k + 1):
-            pb.rotation_euler = (0.0, 0.0, 0.2 * (f - 1))
-            pb.keyframe_insert("rotation_euler", frame=f)
-        objs = [ob]
-        if blend:
-            mq = bpy.data.meshes.new("blob")
-            mq.from_pydata([(10, 0, 0), (11, 0, 0), (11, 1, 0), (10, 1, 0)], [], [(0, 1, 2, 3)])
-            oq = bpy.data.objects.new("blob", mq)
-            sc.collection.objects.link(oq)
-            oq.shape_key_add(name="Basis")
-            key = oq.shape_key_add(name="lift")
-            key.data[2].co = (11, 1, 1)
-            for f in range(1, k + 1):
-                key.value = (f - 1) / (k - 1)
-                key.keyframe_insert("value", frame=f)
-            objs.append(oq)
-        ref = []
-        for f in range(1, k + 1):
-            sc.frame_set(f)
-            dg = bpy.context.evaluated_depsgraph_get()
-            rows = []
-            for o in objs:
-                e = o.evaluated_get(dg)
-                m = e.to_mesh()
-                co = np.zeros(3 * len(m.vertices))
-                m.vertices.foreach_get("co", co)
-                M = np.array(e.matrix_world)
-                rows.append(co.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
-                e.to_mesh_clear()
-            ref.append(np.concatenate(rows))
-        bpy.ops.export_scene.fbx(filepath=str(path), axis_forward="Y", axis_up="Z", bake_anim=True,
-                                 add_leaf_bones=False, use_armature_deform_only=True,
-                                 apply_unit_scale=True, apply_scale_options="FBX_SCALE_UNITS",
-                                 bake_anim_simplify_factor=0.0)
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-    F = fan(Q) if not blend else np.concatenate([fan(Q), np.array([[16, 17, 18], [16, 18, 19]])])
-    return {"P": np.stack(ref), "F": F, "W": np.stack([1 - w1, w1], axis=1), "rest": V}
+    from skingim.io.fbx import run_blender
+
+    here = str(Path(__file__).resolve().parent)
+    return run_blender("blender_jobs", [job, *(str(a) for a in args)], f"tests/blender_jobs.py {job}", [here])
+
+
+_FBX: dict = {}
+
+
+def fbx_files() -> dict:
+    """s.fbx, b.fbx (`write_fbx(k=5, fps=30)` without and with `blend`) and rig.fbx (an armature
+    alone), written once per test session into a temporary folder by one Blender child process:
+    {"dir": Path, "s": refs of s.fbx, "b": refs of b.fbx}. Copy the files before changing them."""
+    import atexit
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    if not _FBX:
+        folder = Path(tempfile.mkdtemp(prefix="skingim-fbx-"))
+        atexit.register(shutil.rmtree, folder, True)
+        d = _blender("write_all", folder)
+        _FBX.update({"dir": folder, "s": {k[2:]: v for k, v in d.items() if k.startswith("s_")},
+                     "b": {k[2:]: v for k, v in d.items() if k.startswith("b_")}})
+    return _FBX
+
+
+def blender_alembic_frames(path, frames) -> dict:
+    """Blender's own Alembic importer: world positions (Blender's Z-up) at the given frames, and the
+    scene's rate."""
+    return _blender("alembic_frames", path, ",".join(str(f) for f in frames))

@@ -5,6 +5,7 @@ malformed files (one error line, exit 2, nothing written)."""
 from __future__ import annotations
 
 import hashlib
+import shutil
 import struct
 import sys
 from pathlib import Path
@@ -109,8 +110,9 @@ def test_usdskel_skin_kept_as_the_skeleton(tmp_path):
 
 
 def test_fbx_skin_clusters_and_animation(tmp_path):
-    ref = R.write_fbx(tmp_path / "s.fbx", k=5, fps=30)
-    a = load_animation(tmp_path / "s.fbx")
+    fx = R.fbx_files()
+    ref = fx["s"]
+    a = load_animation(fx["dir"] / "s.fbx")
     assert a.P.shape == (5, 16, 3) and a.fps == 30.0
     assert np.abs(a.P - ref["P"]).max() < F32
     assert np.array_equal(a.F, ref["F"])
@@ -125,26 +127,27 @@ def test_info_of_an_fbx_prints_one_json_line(tmp_path, monkeypatch, capfd):
     """Blender prints from C on stdout and stderr: the reader silences it."""
     import json
 
-    R.write_fbx(tmp_path / "s.fbx", k=3)
+    shutil.copy(R.fbx_files()["dir"] / "s.fbx", tmp_path / "s.fbx")
     monkeypatch.chdir(tmp_path)
     capfd.readouterr()
     assert main(["info", "s.fbx", "--json"]) == 0
     out, err = capfd.readouterr()
     assert out.count("\n") == 1 and err == ""
     r = json.loads(out)
-    assert (r["frames"], r["vertices"], r["bones"], r["format"]) == (3, 16, 2, "FBX")
+    assert (r["frames"], r["vertices"], r["bones"], r["format"]) == (5, 16, 2, "FBX")
     assert r["bone_names"] == ["b0", "b1"] and r["source"]["bind_poses"] == 1
 
 
 def test_fbx_blend_shapes_and_resampling(tmp_path):
-    ref = R.write_fbx(tmp_path / "b.fbx", k=5, fps=30, blend=True)
-    a = load_animation(tmp_path / "b.fbx")
+    fx = R.fbx_files()
+    ref = fx["b"]
+    a = load_animation(fx["dir"] / "b.fbx")
     assert a.P.shape == (5, 20, 3)
     assert np.abs(a.P - ref["P"]).max() < F32  # the shape key "lift" animated 0..1
     assert a.P[4, 18, 2] == pytest.approx(1.0, abs=F32) and a.P[0, 18, 2] == pytest.approx(0.0, abs=F32)
     assert a.meta["blend_shapes"] == ["lift"] and a.meta["blend_shapes_animated"]
     assert a.skeleton is None and any("skin not kept" in w for w in a.warnings)
-    b = load_animation(tmp_path / "b.fbx", fps=60)  # sub-frames evaluated by Blender
+    b = load_animation(fx["dir"] / "b.fbx", fps=60)  # sub-frames evaluated by Blender
     assert b.n_frames == 9 and np.abs(b.P[::2] - ref["P"]).max() < F32
     assert b.P[1, 18, 2] == pytest.approx(0.125, abs=1e-5)  # halfway through the first key segment
 
@@ -222,7 +225,7 @@ def _encode_input(fmt: str, w: Path) -> list[str]:
         Usd.Stage.Open(str(w / "s.usda")).Export(str(w / "s.usdc"))
         return ["s.usdc"]
     if fmt == "fbx":
-        R.write_fbx(w / "s.fbx", k=6)
+        shutil.copy(R.fbx_files()["dir"] / "s.fbx", w / "s.fbx")
         return ["s.fbx"]
     V, Q = R.bar()
     _pc2(w / "c.pc2", R.bend(V, 6))
@@ -273,10 +276,6 @@ def test_dembones_alembic_and_fbx_skin(datasets):
     assert sorted(s.skeleton.names) == [f"joint{j}" for j in range(1, 7)]
     assert np.allclose(s.skeleton.W.sum(axis=1), 1.0) and (s.skeleton.W > 0).sum(axis=1).max() <= 6
     assert np.abs(s.rest - a.P[0]).max() < 1e-3  # the skin's bind mesh is the archive's first frame
-    from skingim.skinning.skeleton_io import read_skeleton
-
-    k = read_skeleton(d / "Bone_Skin.fbx")
-    assert k.R is None and k.bind.shape == (754, 3) and k.n_bones == 6
 
 
 def test_dembones_encode_with_the_fbx_skeleton(datasets, tmp_path):
@@ -288,9 +287,14 @@ def test_dembones_encode_with_the_fbx_skeleton(datasets, tmp_path):
     from skingim.metrics import max_vertex_error_pct
 
     d = datasets / "dembones_bone"
+    from skingim.skinning.skeleton_io import read_skeleton
+
     full = load_animation(d / "Bone_Anim.abc")
     anim = Animation(P=full.P[:60], F=full.F, fps=full.fps)
-    out = encode_animation(anim, tmp_path / "x.sgim", skeleton=str(d / "Bone_Skin.fbx"))
+    skin = read_skeleton(d / "Bone_Skin.fbx")  # weights + bind mesh, no poses
+    assert skin.R is None and skin.bind.shape == (754, 3) and skin.n_bones == 6
+    out = encode_animation(anim, tmp_path / "x.sgim", skeleton=skin)
+    assert np.array_equal(anim.rest, skin.bind)  # the skin's bind mesh became the rest pose
     assert out["bones"] == 6 and out["skinning"] == "orcs"
     with Decoder(tmp_path / "x.sgim") as dec:
         Y = np.stack([np.asarray(f, dtype=np.float64) for f in dec.frames()])
@@ -364,31 +368,16 @@ def _usd_no_points(w: Path):
 
 
 def _fbx_file(w: Path, name: str, cut: float | None = None):
-    R.write_fbx(w / name, k=3)
-    if cut is not None:
-        data = (w / name).read_bytes()
-        (w / name).write_bytes(data[: int(len(data) * cut)])
+    data = (R.fbx_files()["dir"] / "s.fbx").read_bytes()
+    (w / name).write_bytes(data if cut is None else data[: int(len(data) * cut)])
 
 
 def _fbx_armature_only(w: Path):
-    from skingim.io.fbx import import_bpy, quiet_output
-
-    bpy = import_bpy()
-    with quiet_output():
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        ao = bpy.data.objects.new("rig", bpy.data.armatures.new("rig"))
-        bpy.context.scene.collection.objects.link(ao)
-        bpy.context.view_layer.objects.active = ao
-        bpy.ops.object.mode_set(mode="EDIT")
-        b = ao.data.edit_bones.new("b")
-        b.head, b.tail = (0, 0, 0), (0, 1, 0)
-        bpy.ops.object.mode_set(mode="OBJECT")
-        bpy.ops.export_scene.fbx(filepath=str(w / "rig.fbx"))
-        bpy.ops.wm.read_factory_settings(use_empty=True)
+    shutil.copy(R.fbx_files()["dir"] / "rig.fbx", w / "rig.fbx")
 
 
 def _skin_for_another_mesh(w: Path):
-    R.write_fbx(w / "s.fbx", k=2)  # 16 vertices
+    _fbx_file(w, "s.fbx")  # 16 vertices
     V, Q = R.bar(5)  # 20 vertices
     _pc2(w / "c.pc2", R.bend(V, 3))
     _obj(w / "c.obj", V, Q)
@@ -484,29 +473,10 @@ def test_make_setup_installs_the_bpy_the_reader_names():
 def test_dembones_alembic_as_blender_reads_it(datasets):
     """An independent reading of Bone_Anim.abc: Blender's Alembic importer (its own Alembic build),
     frame by frame in world space, its Z-up conversion undone (Blender (x, y, z) = Alembic (x, -z, y))."""
-    from skingim.io.fbx import import_bpy, quiet_output
-
     path = datasets / "dembones_bone" / "Bone_Anim.abc"
     ours = load_animation(path)
-    bpy = import_bpy()
     frames = (1, 2, 200, 400)
-    with quiet_output():
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        bpy.ops.wm.alembic_import(filepath=str(path), as_background_job=False)
-        scene = bpy.context.scene
-        fps = scene.render.fps / scene.render.fps_base
-        ob = next(o for o in scene.objects if o.type == "MESH")
-        got = []
-        for f in frames:
-            scene.frame_set(f)
-            ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-            me = ev.to_mesh()
-            co = np.zeros(3 * len(me.vertices))
-            me.vertices.foreach_get("co", co)
-            M = np.array(ev.matrix_world)
-            got.append(co.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
-            ev.to_mesh_clear()
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-    blender = np.stack(got)[..., [0, 2, 1]] * [1, 1, -1]
-    assert fps == 24.0  # Blender takes the archive's rate too
+    got = R.blender_alembic_frames(path, frames)
+    assert float(got["fps"]) == 24.0  # Blender takes the archive's rate too
+    blender = got["P"][..., [0, 2, 1]] * [1, 1, -1]
     assert np.abs(blender - ours.P[np.array(frames) - 1]).max() < 1e-6

@@ -34,7 +34,7 @@ from skingim.animation import Animation, Skeleton
 from skingim.errors import FormatError, SkingimError
 from skingim.io.scene import fan_triangles, frame_times, merged_animation
 
-__all__ = ["load_fbx", "import_bpy", "quiet_output"]
+__all__ = ["load_fbx", "import_bpy", "quiet_output", "run_blender", "worker"]
 
 BPY_PIN = "bpy==5.0.1"
 
@@ -95,6 +95,10 @@ def import_bpy():
 def load_fbx(path, fps: float | None = None) -> Animation:
     """Read the meshes of an FBX file as one animation (see the module docstring).
 
+    Blender runs in a child process (`run_blender`): its bundled libraries (Embree, OpenImageIO,
+    USD, ...) clash with those of other packages loaded in this one (pymeshlab's Embree makes
+    `import bpy` fail), and its scene is global state.
+
     Parameters
     ----------
     path : binary .fbx file (Blender's importer reads FBX 7.1 and later, not ASCII FBX)
@@ -118,35 +122,114 @@ def load_fbx(path, fps: float | None = None) -> Animation:
         ascii_fbx = b"FBX" in head or head.lstrip().startswith(b";")
         raise FormatError(f"{where}: not a binary FBX file" + (" (ASCII FBX is not read: save it as binary)"
                                                                 if ascii_fbx else ""))
-    bpy = import_bpy()
-    unit, binds = _file_facts(path, where)
-    with quiet_output():
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        try:
-            # the importer scales by global_scale * UnitScaleFactor / 100 (metric scene, scale 1)
-            # and converts the axes: both undone, so the points are the file's own
-            bpy.ops.import_scene.fbx(filepath=str(path.resolve()), use_manual_orientation=True,
-                                     axis_forward="Y", axis_up="Z", global_scale=100.0 / unit,
-                                     use_anim=True, ignore_leaf_bones=False, automatic_bone_orientation=False,
-                                     use_image_search=False, use_custom_normals=False)
-            error = None
-        except Exception as exc:  # RuntimeError carrying the importer's report
-            error = " ".join(str(exc).split())
-    if error is not None:
-        raise FormatError(f"{where}: unreadable FBX ({error[:200]})")
+    rate = "" if fps is None else repr(float(fps))
+    return _unpack(run_blender("skingim.io.fbx", [str(path.resolve()), where, rate], where))
+
+
+def run_blender(module: str, args: list[str], where: str, path: list[str] | None = None) -> dict:
+    """Run `python -m module OUT.npz *args` (a module whose main is `worker`) in a child process with
+    this skingim (and the folders `path`) on its path, and return the arrays it saved; its
+    SkingimError comes back as one, a crash as a FormatError naming `where`. The child's console
+    output is discarded."""
+    import json
+    import subprocess
+    import tempfile
+
+    import skingim
+
+    roots = [str(Path(skingim.__file__).resolve().parent.parent), *(path or [])]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(roots + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    with tempfile.TemporaryDirectory(prefix="skingim-blender-") as tmp:
+        out = Path(tmp) / "out.npz"
+        proc = subprocess.run([sys.executable, "-m", module, str(out), *args], env=env,
+                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, check=False)
+        if proc.returncode == 0 and out.is_file():
+            with np.load(out, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        err = Path(tmp) / "out.npz.error"
+        if err.is_file():
+            info = json.loads(err.read_text())
+            raise (FormatError if info.get("format") else SkingimError)(info["error"])
+    tail = proc.stderr.decode("utf-8", "replace").strip().splitlines()
+    last = tail[-1][:160] if tail else f"exit status {proc.returncode}"
+    raise FormatError(f"{where}: Blender failed on this file ({last})")
+
+
+def worker(argv: list[str], job) -> int:
+    """Child-process side of `run_blender`: `job(bpy, *args)` -> dict of arrays, saved to OUT.npz;
+    a SkingimError is saved as OUT.npz.error (JSON) for the parent to raise."""
+    import json
+
+    out, args = argv[0], argv[1:]
     try:
+        bpy = import_bpy()
         with quiet_output():
-            anim = _read(bpy, where, fps)
-        anim.meta["bind_poses"] = binds
-        return anim
+            arrays = job(bpy, *args)
+        np.savez(out, **arrays)
+        return 0
+    except SkingimError as exc:
+        info = {"error": str(exc), "format": isinstance(exc, FormatError)}
+        Path(out + ".error").write_text(json.dumps(info))
+        return 2
+
+
+def _load_job(bpy, path: str, where: str, fps: str) -> dict:
+    anim = _import_and_read(bpy, Path(path), where, float(fps) if fps else None)
+    return _pack(anim)
+
+
+def _import_and_read(bpy, path: Path, where: str, fps: float | None) -> Animation:
+    unit, binds = _file_facts(path, where)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    try:
+        # the importer scales by global_scale * UnitScaleFactor / 100 (metric scene, scale 1)
+        # and converts the axes: both undone, so the points are the file's own
+        bpy.ops.import_scene.fbx(filepath=str(path), use_manual_orientation=True,
+                                 axis_forward="Y", axis_up="Z", global_scale=100.0 / unit,
+                                 use_anim=True, ignore_leaf_bones=False, automatic_bone_orientation=False,
+                                 use_image_search=False, use_custom_normals=False)
+    except Exception as exc:  # RuntimeError carrying the importer's report
+        raise FormatError(f"{where}: unreadable FBX ({' '.join(str(exc).split())[:200]})") from None
+    try:
+        anim = _read(bpy, where, fps)
     except SkingimError:
         raise
     except Exception as exc:
         raise FormatError(f"{where}: malformed FBX scene ({type(exc).__name__}: "
                           f"{' '.join(str(exc).split())[:200]})") from None
-    finally:
-        with quiet_output(), contextlib.suppress(Exception):
-            bpy.ops.wm.read_factory_settings(use_empty=True)
+    anim.meta["bind_poses"] = binds
+    return anim
+
+
+def _pack(anim: Animation) -> dict:
+    """An Animation as npz arrays (meta and warnings as JSON text)."""
+    import json
+
+    out = {"P": np.asarray(anim.P, dtype=np.float64), "F": np.asarray(anim.F, dtype=np.int64),
+           "fps": np.float64(anim.fps), "meta": np.array(json.dumps(anim.meta)),
+           "warnings": np.array(json.dumps(anim.warnings))}
+    if anim.rest is not None:
+        out["rest"] = anim.rest
+    s = anim.skeleton
+    if s is not None:
+        out.update(skel_R=s.R, skel_T=s.T, skel_W=s.W, skel_names=np.array(json.dumps(list(s.names))),
+                   skel_parents=s.parents, skel_rest=s.rest)
+    return out
+
+
+def _unpack(d: dict) -> Animation:
+    """Inverse of `_pack` (the frames were validated in the child, by `merged_animation`)."""
+    import json
+
+    anim = Animation(P=d["P"], F=d["F"], fps=float(d["fps"]), rest=d.get("rest"),
+                     warnings=json.loads(str(d["warnings"])), meta=json.loads(str(d["meta"])))
+    if "skel_W" in d:
+        anim.skeleton = Skeleton(R=d["skel_R"], T=d["skel_T"], W=d["skel_W"],
+                                 names=json.loads(str(d["skel_names"])), parents=d["skel_parents"],
+                                 rest=d["skel_rest"])
+    return anim
 
 
 def _file_facts(path: Path, where: str) -> tuple[float, int]:
@@ -354,3 +437,7 @@ def _keep_skeleton(anim: Animation, parts_info: list, arms: dict, poses: dict, O
     anim.skeleton = Skeleton(R=R.copy(), T=T.copy(), W=W, names=names,
                              parents=np.asarray(parents, dtype=np.int64), rest=np.stack(rest_bones))
     anim.meta["skeleton_bones"] = nb
+
+
+if __name__ == "__main__":
+    sys.exit(worker(sys.argv[1:], _load_job))

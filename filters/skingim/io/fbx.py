@@ -16,9 +16,12 @@ the pose of bone j (pose matrix times the inverse of its rest matrix) and O the 
 matrix, M_kj = A_k S_kj A_k^-1 O_k O_0^-1, so P_ki = sum_j W_ij (R_kj rest_i + T_kj). The skeleton is
 kept only if it reproduces the evaluated frames (1e-4 of the bbox diagonal), else a warning says why.
 
-bpy is imported on first use with its console output (C-level prints on stdout and stderr) sent
-to /dev/null, so `--json` output and one-line errors stay clean. Its wheel pins numpy<2 while this
-project runs numpy 2, so `make setup` installs it with `--no-deps` (see the Makefile).
+Blender runs in a child process (`run_blender`, `python -m skingim.io.fbx`): its bundled libraries
+clash with those of other packages in one process (after pymeshlab, `import bpy` fails on Embree
+symbols), its scene is global state, and it prints from C; the child's console output is discarded,
+so `--json` output and one-line errors stay clean. The frames come back through an npz. bpy's wheel
+pins numpy<2 while this project runs numpy 2, so `make setup` installs it with `--no-deps` (its
+C core then runs without numpy's C API, which it says on import; the FBX importer is unaffected).
 """
 
 from __future__ import annotations

@@ -140,12 +140,14 @@ def run_blender(module: str, args: list[str], where: str, path: list[str] | None
 
     import skingim
 
-    roots = [str(Path(skingim.__file__).resolve().parent.parent), *(path or [])]
+    # this process's module search path (an embedding host, MeshLab, adds the venv's by hand)
+    roots = [str(Path(skingim.__file__).resolve().parent.parent), *(path or []),
+             *(p for p in sys.path if p and Path(p).is_dir())]
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(roots + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(roots))
     with tempfile.TemporaryDirectory(prefix="skingim-blender-") as tmp:
         out = Path(tmp) / "out.npz"
-        proc = subprocess.run([sys.executable, "-m", module, str(out), *args], env=env,
+        proc = subprocess.run([_python(), "-m", module, str(out), *args], env=env,
                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, check=False)
         if proc.returncode == 0 and out.is_file():
@@ -158,6 +160,24 @@ def run_blender(module: str, args: list[str], where: str, path: list[str] | None
     tail = proc.stderr.decode("utf-8", "replace").strip().splitlines()
     last = tail[-1][:160] if tail else f"exit status {proc.returncode}"
     raise FormatError(f"{where}: Blender failed on this file ({last})")
+
+
+def _python() -> str:
+    """The Python interpreter for the child: this one, or (embedded in MeshLab, where sys.executable
+    is the host) the prefix's python3, else the first python3 on PATH."""
+    import shutil
+
+    exe = sys.executable or ""
+    if Path(exe).name.startswith("python"):
+        return exe
+    for prefix in (sys.prefix, sys.base_prefix):
+        cand = Path(prefix) / "bin" / "python3"
+        if cand.is_file():
+            return str(cand)
+    found = shutil.which("python3")
+    if found is None:
+        raise SkingimError("reading FBX runs Blender in a child Python process: no python3 interpreter found")
+    return found
 
 
 def worker(argv: list[str], job) -> int:

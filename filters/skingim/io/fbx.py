@@ -138,10 +138,9 @@ def run_blender(module: str, args: list[str], where: str, path: list[str] | None
     import subprocess
     import tempfile
 
-    import skingim
-
-    # this process's module search path (an embedding host, MeshLab, adds the venv's by hand)
-    roots = [str(Path(skingim.__file__).resolve().parent.parent), *(path or []),
+    # this skingim (the folder above the package), then this process's module search path (an
+    # embedding host, MeshLab, adds the venv's by hand)
+    roots = [str(Path(__file__).resolve().parents[2]), *(path or []),
              *(p for p in sys.path if p and Path(p).is_dir())]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(roots))

@@ -52,7 +52,8 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 CACHE = RESULTS / "cache"
 # bump on a change here
-EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2, "scene": 1, "gltfpack": 1}
+EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2, "scene": 1,
+                "gltfpack": 1}
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
@@ -478,8 +479,9 @@ def job_gltfpack(dataset: str, position_bits: int, rotation_bits: int, translati
                  frames: int | None = None) -> dict:
     """gltfpack -cc on the input glTF (evaluation.baselines.gltfpack): sizes and the symmetric
     Hausdorff distance of what it plays back, on the frames our jobs measure."""
-    from evaluation.baselines.gltfpack import packed_animation
     from skingim.metrics import bpvf
+
+    from evaluation.baselines.gltfpack import packed_animation
 
     a = load(dataset, frames)
     size, geometry, b = packed_animation(source_path(dataset), position_bits=position_bits,

@@ -247,8 +247,8 @@ def test_encode_reads_every_format(fmt, tmp_path, monkeypatch, capfd):
     r = json.loads(capfd.readouterr().out)
     src = load_animation(args[0], **({"mesh": "rest.obj", "fps": 24} if fmt == "pc2" else {}))
     assert (r["frames"], r["vertices"]) == (src.n_frames, src.n_vertices)
-    # the input's own skeleton (UsdSkel, FBX skin) is used, skinned by ORCS; the others decompose
-    assert r["skinning"] == ("orcs" if fmt in ("usdc", "fbx") else "lbs")
+    # the input's own skeleton (UsdSkel, FBX skin) or the decomposition: linear blend skinning
+    assert r["skinning"] == "lbs"
     with Decoder("o.sgim") as d:
         Y = np.stack([np.asarray(f, dtype=np.float64) for f in d.frames()])
         assert d.fps == pytest.approx(src.fps)  # the source's rate (PC2: from --fps)

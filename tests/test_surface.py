@@ -116,8 +116,12 @@ def _plane(n=12):
     P = np.stack([V + [0, 0, 0.05 * k] * np.cos(V[:, :1] * k) for k in range(4)])
     uv = [V[:, :2].copy(), np.column_stack([V[:, 1] * 3 - 1, V[:, 0] * 0.5])]
     col = np.column_stack([V[:, 0], V[:, 1], 1 - V[:, 0], np.ones(len(V))])
+    fm = (V[F[:, 0], 0] > 0.5).astype(np.int64)  # two materials, interleaved in the input's face order
+    mats = [{"name": "left", "pbrMetallicRoughness": {"baseColorFactor": [1, 0, 0, 1]}},
+            {"name": "right", "pbrMetallicRoughness": {"baseColorFactor": [0, 0, 1, 1]}}]
     return Animation(P=P, F=F.astype(np.int64), fps=30.0, name="plane",
-                     surface=Surface(uv=uv, normals=S.vertex_normals(V, F, "faces"), colors=col))
+                     surface=Surface(uv=uv, normals=S.vertex_normals(V, F, "faces"), colors=col,
+                                     face_material=fm, materials=mats))
 
 
 def test_second_uv_set_colours_and_recomputed_normals(tmp_path):
@@ -131,6 +135,11 @@ def test_second_uv_set_colours_and_recomputed_normals(tmp_path):
         for a, b in zip(d.surface.uv, anim.surface.uv, strict=True):
             assert np.abs(a - b).max() <= np.ptp(b, axis=0).max() / (2 ** 12 - 1)
         np.testing.assert_allclose(d.surface.colors, anim.surface.colors, atol=0.5 / 255 + 1e-9)
+        # each decoded face keeps its material (the runs follow the decoder's face order)
+        key = {tuple(sorted(f)): m for f, m in zip(anim.F.tolist(), anim.surface.face_material.tolist(),
+                                                    strict=True)}
+        assert d.surface.materials == anim.surface.materials
+        assert [key[tuple(sorted(f))] for f in d.faces.tolist()] == d.surface.face_material.tolist()
         Y = next(d.frames(3, 4))
         np.testing.assert_allclose(d.frame_normals(3, Y), S.vertex_normals(Y, anim.F, entry["normals"],
                                                                            rest=d.rest_vertices))

@@ -45,7 +45,8 @@ class Surface:
     uv : list of (n,2) float64, one per UV set (glTF TEXCOORD_s: origin top left, v down)
     normals : (n,3) float64 unit normals of the rest pose, or None
     colors : (n,4) float64 RGBA in [0,1] (glTF COLOR_0, linear), or None
-    face_material : (m,) int64 index into `materials` of every face (-1: none), or None
+    face_material : (m,) int64 index into `materials` of every face (-1: none), or None; in the
+        order of the animation's faces (a decoder's surface: of its decoded faces)
     materials : list of dict, glTF 2.0 material objects (their texture indices into `textures`)
     textures : list of dict, glTF texture objects ({"source": image index, "sampler": index})
     samplers : list of dict, glTF sampler objects

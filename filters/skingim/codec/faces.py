@@ -28,10 +28,23 @@ def canonical_faces(F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     if not len(F):
         return F
+    return _rotated(F)[canonical_order(F)]
+
+
+def _rotated(F: np.ndarray) -> np.ndarray:
     r = np.argmin(F, axis=1)
     rows = np.arange(len(F))
-    S = np.stack([F[rows, (r + i) % 3] for i in range(3)], axis=1)
-    return S[np.lexsort((S[:, 2], S[:, 1], S[:, 0]))]
+    return np.stack([F[rows, (r + i) % 3] for i in range(3)], axis=1)
+
+
+def canonical_order(F: np.ndarray) -> np.ndarray:
+    """(m,) the input face of every face of `canonical_faces(F)` (a stable sort: repeated faces keep
+    their input order)."""
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    if not len(F):
+        return np.zeros(0, dtype=np.int64)
+    S = _rotated(F)
+    return np.lexsort((S[:, 2], S[:, 1], S[:, 0]))
 
 
 def _draco_encode(F: np.ndarray, n: int) -> bytes:

@@ -1,5 +1,5 @@
 """What a renderer needs beside the positions (rest domain "vertices"): UVs, normals, colours,
-materials and images, on the input's vertices.
+materials and images, on the input's vertices (the face materials in the decoded face order).
 
 In the ``mesh`` member (Draco attributes of the same mesh, so Edgebreaker predicts them over the
 connectivity; `skingim.codec.rest_mesh`):
@@ -21,7 +21,7 @@ an engine does with a skinned normal).
 
 Member ``materials`` (UTF-8 JSON): the glTF material, texture and sampler objects as the input had
 them, ``images`` [{"mimeType", "member"}] and ``face_material`` as runs [[material, count], ...] in
-face order; each image is its own member ``image_<i>``, the bytes of the input's file, not
+the order of the decoded faces (`skingim.codec.faces.canonical_faces`, the mesh member's); each image is its own member ``image_<i>``, the bytes of the input's file, not
 re-encoded.
 """
 
@@ -133,11 +133,15 @@ def _runs(a: np.ndarray) -> list:
     return [[int(a[s]), int(c)] for s, c in zip(starts, counts, strict=True)]
 
 
-def encode_materials(surface: Surface, m: int) -> dict[str, bytes]:
-    """Members ``materials`` and ``image_<i>`` of a surface with materials ({} without)."""
+def encode_materials(surface: Surface, m: int, face_order=None) -> dict[str, bytes]:
+    """Members ``materials`` and ``image_<i>`` of a surface with materials ({} without); the face
+    materials are written in `face_order` (the input face of each decoded face, e.g.
+    `skingim.codec.faces.canonical_order`), the order in which the decoder gives the faces."""
     if not surface.materials:
         return {}
     fm = surface.face_material if surface.face_material is not None else np.zeros(m, dtype=np.int64)
+    if face_order is not None:
+        fm = np.asarray(fm)[face_order]
     doc = {"materials": surface.materials, "textures": surface.textures, "samplers": surface.samplers,
            "images": [{"mimeType": mime, "member": f"image_{i}"}
                       for i, (mime, _) in enumerate(surface.images)],

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skingim.animation import Animation
-from skingim.codec.faces import canonical_faces, encode_faces
+from skingim.codec.faces import canonical_faces, canonical_order, encode_faces
 from skingim.codec.maps import encode_map
 from skingim.codec.mask import encode_mask
 from skingim.codec.rest_mesh import encode_rest_mesh
@@ -193,7 +193,7 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     idx, w = decode_vertex_weights(weights, n, K, b, wb, order, PREVIOUS_VERTEX, F)
     members = {"mesh": mesh, "weights": weights}
     if surface is not None:
-        members.update(_surface_members(anim.surface, surface, order, len(F), s))
+        members.update(_surface_members(anim.surface, surface, order, F, s))
     C = None
     if sk.skinning == "orcs":
         from skingim.skinning.orcs import orcs_centers
@@ -243,14 +243,14 @@ def _surface_attributes(sf, V, F, s: EncodeSettings) -> tuple[dict, dict | None]
     return kw, entry
 
 
-def _surface_members(sf, entry: dict, order, m: int, s: EncodeSettings) -> dict:
+def _surface_members(sf, entry: dict, order, F, s: EncodeSettings) -> dict:
     """Members ``uv_sets`` (UV sets after the first), ``materials`` and ``image_<i>``."""
     from skingim.codec.surface import encode_materials, encode_uv_sets
 
     out = {}
     if len(sf.uv) > 1:
         out["uv_sets"], entry["uv_ranges"] = encode_uv_sets(sf.uv[1:], order, int(s.uv_bits))
-    out.update(encode_materials(sf, m))
+    out.update(encode_materials(sf, len(F), canonical_order(F)))  # runs in the decoded face order
     return out
 
 

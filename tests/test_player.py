@@ -8,8 +8,9 @@ the vertex domain and a tighter bound there (9-bit weights), so that every shade
 weights layout and the WebCodecs video path run. The page decodes each file in JavaScript and runs
 Algorithm 1 in the vertex shader; the positions it computed (read back with transform feedback)
 must match `skingim.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
-must match a rendering of the Python-decoded positions with the same camera. Broken files must show
-a message in the page.
+must match a rendering of the Python-decoded positions with the same camera. CesiumMan.glb, encoded
+whole, must play textured (UVs and base colour texture from the surface members) and look like a
+drawing of the input itself. Broken files must show a message in the page.
 
 Needs Debian's `chromium` and `chromium-driver` and the `selenium` package (`make setup` installs
 them); the tests skip with the reason otherwise.
@@ -160,6 +161,30 @@ def _snapshot(browser, script="return window.skingim.snapshot()", *args) -> np.n
     return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).astype(np.int16)
 
 
+def _reference_surface(surface, faces=None) -> dict | None:
+    """What window.skingim.renderReference draws beside the positions, from a `skingim.animation.Surface`
+    (the input's, or the Python decoder's): UV set 0, COLOR_0, and the base colour (factor and
+    texture image bytes with its sampler) of the first face's material; None without UVs or colours.
+    `faces` (m,3) are drawn instead of the player's decoded ones when given."""
+    if surface is None or (not surface.uv and surface.colors is None):
+        return None
+    out = {"uv": None if not surface.uv else np.asarray(surface.uv[0]).ravel().tolist(),
+           "colors": None if surface.colors is None else np.asarray(surface.colors).ravel().tolist(),
+           "factor": [1.0, 1.0, 1.0, 1.0], "image": None, "mimeType": None, "sampler": None,
+           "faces": None if faces is None else np.asarray(faces).ravel().tolist()}
+    fm = surface.face_material
+    mi = int(fm[0]) if fm is not None and len(fm) else -1
+    if surface.materials and mi >= 0:
+        pbr = surface.materials[mi].get("pbrMetallicRoughness", {})
+        out["factor"] = [float(x) for x in pbr.get("baseColorFactor", out["factor"])]
+        if "baseColorTexture" in pbr:
+            tex = surface.textures[pbr["baseColorTexture"]["index"]]
+            mime, data = surface.images[tex["source"]]
+            out.update(image=base64.b64encode(bytes(data)).decode("ascii"), mimeType=mime,
+                       sampler=surface.samplers[tex["sampler"]] if "sampler" in tex else None)
+    return out
+
+
 @needs_browser
 @pytest.mark.parametrize("name", list(CASES))
 def test_vertex_shader_matches_python_decoder(browser, encoded, name):
@@ -172,6 +197,7 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
         with Decoder(path) as d:
             ref = list(d.frames())
             n = d.n_vertices
+            surface = _reference_surface(d.surface)
             assert api["stats"]["vertices"] == n
             assert api["stats"]["connectivity"] == d.connectivity
             # the file has the rest domain the case is meant to cover, and the page read it as such
@@ -196,8 +222,8 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
         # screenshot of the GPU decode against a rendering of the Python decode (same camera)
         browser.execute_script("return window.skingim.setFrame(5)")
         gpu = _snapshot(browser)
-        cpu = _snapshot(browser, "return window.skingim.renderReference(arguments[0])",
-                        ref[5].ravel().tolist())
+        cpu = _snapshot(browser, "return window.skingim.renderReference(arguments[0], arguments[1])",
+                        ref[5].ravel().tolist(), surface)
         background = np.array([245, 240, 237])  # BGR of the clear colour (0.93, 0.94, 0.96)
         covered = (np.abs(gpu - background).max(axis=2) > 12).mean()
         assert covered > 0.03, f"{name}: the mesh covers only {covered:.1%} of the canvas"
@@ -206,6 +232,102 @@ def test_vertex_shader_matches_python_decoder(browser, encoded, name):
                          f"{(diff > 40).mean():.4%} pixels off by > 40, mesh covers {covered:.1%}\n")
         assert diff.mean() < 1.0 and (diff > 40).mean() < 0.002, \
             f"{name}: screenshot differs from the reference render (mean {diff.mean():.2f})"
+    finally:
+        _close(browser)
+
+
+@pytest.fixture(scope="module")
+def cesiumman(tmp_path_factory, datasets):
+    """CesiumMan.glb encoded whole with the defaults (a textured asset): (glb, .sgim)."""
+    src = datasets / "cesiumman" / "CesiumMan.glb"
+    if not src.is_file():
+        pytest.skip(f"dataset {src} is missing")
+    path = tmp_path_factory.mktemp("textured") / "cesiumman.sgim"
+    _skingim("encode", str(src), "-o", str(path), "--no-progress", "--json")
+    return src, path
+
+
+@needs_browser
+def test_textured_cesiumman_looks_like_the_input(browser, cesiumman, tmp_path):
+    """CesiumMan.glb encoded whole with the defaults plays textured: the page's UVs and carried
+    normals are the Python decoder's, and a frame it skins and draws with the decoded base colour
+    texture matches a drawing of the INPUT (the glb's own positions of that frame, faces, UVs and
+    JPEG, loaded by skingim.io) by the page's reference path; the same drawing without the texture
+    differs clearly, so a page that does not apply the texture fails."""
+    import cv2
+    from skingim.decoder import Decoder
+    from skingim.io import load_animation
+
+    src, path = cesiumman
+    anim = load_animation(src)
+    k = 20
+    api = _open(browser, path)
+    try:
+        assert api["state"] == "ready", api
+        info = api["stats"]["surface"]
+        assert info["textured"] and info["mimeType"] == "image/jpeg" and info["limit"] is None, info
+        mime, data = anim.surface.images[0]
+        assert info["imageBytes"] == len(data)
+        with Decoder(path) as d:
+            sf = d.surface
+            Y = next(d.frames(k))
+        att = browser.execute_script("return window.skingim.surfaceAttributes()")
+        uv = np.asarray(att["uv"]).reshape(-1, 2)
+        assert np.abs(uv - sf.uv[0]).max() < 1e-6  # the Draco TEX_COORD mapped to the input's order
+        assert np.abs(uv - anim.surface.uv[0]).max() < 2.0 / 4096  # 12-bit UVs
+        assert np.abs(np.asarray(att["normals"]).reshape(-1, 3) - sf.normals).max() < 1e-5
+        assert browser.execute_script(f"return window.skingim.setFrame({k})") is True
+        gpu = _snapshot(browser)
+        P = anim.P[k].ravel().tolist()
+        inp = _snapshot(browser, "return window.skingim.renderReference(arguments[0], arguments[1])", P,
+                        _reference_surface(anim.surface, anim.F))
+        plain = _snapshot(browser, "return window.skingim.renderReference(arguments[0])", P)
+        # the input's surface on the Python decoder's positions: the surface path alone
+        dec = _snapshot(browser, "return window.skingim.renderReference(arguments[0], arguments[1])",
+                        Y.ravel().tolist(), _reference_surface(anim.surface, anim.F))
+        for name, img in (("gpu", gpu), ("input", inp), ("plain", plain), ("decoded", dec)):
+            cv2.imwrite(str(tmp_path / f"cesiumman_{name}.png"), img.astype(np.uint8))
+        background = np.array([245, 240, 237])  # BGR of the clear colour (0.93, 0.94, 0.96)
+        mask = (np.abs(gpu - background).max(axis=2) > 12) | (np.abs(inp - background).max(axis=2) > 12)
+        assert mask.mean() > 0.03, f"the man covers only {mask.mean():.1%} of the canvas"
+        d_in = np.abs(gpu - inp).max(axis=2)[mask]
+        d_plain = np.abs(gpu - plain).max(axis=2)[mask]
+        d_dec = np.abs(gpu - dec).max(axis=2)[mask]
+        sys.stderr.write(f"player cesiumman frame {k}: textured vs input mean {d_in.mean():.2f} / 255 over "
+                         f"the {mask.mean():.1%} of the canvas the man covers, {(d_in > 40).mean():.2%} of "
+                         f"those pixels off by > 40; vs the input's surface on the decoded positions mean "
+                         f"{d_dec.mean():.2f}, {(d_dec > 40).mean():.2%} off by > 40; vs untextured shading "
+                         f"mean {d_plain.mean():.2f}, {(d_plain > 40).mean():.1%} off by > 40 "
+                         f"(screenshots in {tmp_path})\n")
+        # the input's positions differ from the decoded ones by the codec's error (edges move by a
+        # pixel); on the decoded positions only the 12-bit UVs and the face order differ
+        assert d_in.mean() < 6.0 and (d_in > 40).mean() < 0.05, d_in.mean()
+        assert d_dec.mean() < 1.0 and (d_dec > 40).mean() < 0.005, d_dec.mean()
+        assert d_plain.mean() > 5 * d_in.mean() and (d_plain > 40).mean() > 0.3, d_plain.mean()
+    finally:
+        _close(browser)
+
+
+@needs_browser
+@pytest.mark.parametrize("member,junk,expect", [
+    ("image_0", b"not a jpeg", "image member image_0 (image/jpeg) cannot be decoded as an image"),
+    ("materials", b'{"materials": [', "member 'materials' is malformed"),
+])
+def test_broken_surface_member_shows_a_message(browser, cesiumman, tmp_path, member, junk, expect):
+    """A textured file whose image member is not an image, or whose materials member is not JSON (the
+    Python decoder refuses that too; it does not decode images)."""
+    from skingim.decoder import Decoder
+    from skingim.errors import FormatError
+
+    bad = tmp_path / f"bad_{member}.sgim"
+    rewrite_container(cesiumman[1], bad, {member: junk})
+    api = _open(browser, bad)
+    try:
+        assert api["state"] == "error"
+        assert expect in api["message"] and bad.name in api["message"], api
+        if member == "materials":
+            with pytest.raises(FormatError, match=expect):
+                Decoder(bad)
     finally:
         _close(browser)
 

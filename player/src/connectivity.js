@@ -32,9 +32,12 @@ export function draco() {
 
 /**
  * Decode a Draco mesh -> {P: Float32Array (3 np) positions, Fd: Uint32Array (3 nf) faces in Draco's
- * numbering, G: Uint32Array (np) of its one-component generic attribute, or null}. `what` names the
- * member in errors; `check(np, nf)` throws when the counts are not the stored ones (before any
- * attribute is read back); with `generic` the generic attribute must be there.
+ * numbering, G: Uint32Array (np) of its one-component generic attribute, or null, att: the surface
+ * attributes per Draco vertex where the mesh has them: uv Float32Array (2 np, TEX_COORD), normals
+ * Float32Array (3 np, NORMAL), colors Float32Array (4 np, COLOR 8 bits a channel -> [0, 1], RGB
+ * given alpha 1)}. `what` names the member in errors; `check(np, nf)` throws when the counts are not
+ * the stored ones (before any attribute is read back); with `generic` the generic attribute must be
+ * there.
  */
 export async function decodeDracoMesh(data, what, check, generic = false) {
   const D = await draco();
@@ -67,8 +70,29 @@ export async function decodeDracoMesh(data, what, check, generic = false) {
     ptr = alloc(Math.max(4, nf * 12));
     dec.GetTrianglesUInt32Array(mesh, nf * 12, ptr);
     const Fd = new Uint32Array(D.HEAPU32.buffer, ptr, nf * 3).slice();
+    const att = {};
+    for (const [key, type, c] of [['uv', D.TEX_COORD, 2], ['normals', D.NORMAL, 3], ['colors', D.COLOR, 4]]) {
+      const id = dec.GetAttributeId(mesh, type);
+      if (id < 0) continue;
+      const a = dec.GetAttribute(mesh, id);
+      const nc = a.num_components();
+      if (nc < (key === 'colors' ? 3 : c) || nc > 4) throw new FormatError(`${what}: its ${key} attribute has ${nc} components`);
+      const out = new Float32Array(c * np);
+      if (key === 'colors') { // uint8 channels, as the Python decoder reads them (/ 255)
+        ptr = alloc(Math.max(4, np * nc));
+        dec.GetAttributeDataArrayForAllPoints(mesh, a, D.DT_UINT8, np * nc, ptr);
+        const raw = D.HEAPU8.subarray(ptr, ptr + np * nc);
+        for (let j = 0; j < np; j++) for (let k = 0; k < 4; k++) out[4 * j + k] = k < nc ? raw[nc * j + k] / 255 : 1;
+      } else {
+        ptr = alloc(Math.max(4, np * nc * 4));
+        dec.GetAttributeDataArrayForAllPoints(mesh, a, D.DT_FLOAT32, np * nc * 4, ptr);
+        const raw = D.HEAPF32.subarray(ptr >> 2, (ptr >> 2) + np * nc);
+        for (let j = 0; j < np; j++) for (let k = 0; k < c; k++) out[c * j + k] = raw[nc * j + k];
+      }
+      att[key] = out;
+    }
     dracoStats.ms = performance.now() - t0;
-    return { P, Fd, G };
+    return { P, Fd, G, att };
   } finally {
     for (const p of malloc) D._free(p);
     D.destroy(mesh);

@@ -20,6 +20,7 @@ import { lookAt, multiply, perspective } from './mat4.js';
 import { decodePoses } from './poses.js';
 import { Renderer } from './renderer.js';
 import { Source } from './source.js';
+import { decodeImage, readSurface, samplerParams } from './surface.js';
 import { readVertexRestPackage } from './vertices.js';
 import { checkCodec, DTVideo } from './video.js';
 
@@ -180,6 +181,7 @@ class Player {
     this.restPromise = null;
     this.decoded = new Map(); // segment index -> {first, frames, poses, scales, fixes, coefs, video}
     this.basis = null; // the residual basis {m, scales, fields, ids} (vertex-domain rest package)
+    this.surface = null; // what surface.readSurface gives (vertex-domain rest package)
     this.pendingSeg = new Map(); // segment index -> promise of its decode
     this.rawSeg = new Map(); // segment index -> members (kept: a few hundred bytes a frame)
     this.waiters = [];
@@ -247,6 +249,9 @@ class Player {
         // the input mesh itself: rest positions, faces and influences per vertex (no textures)
         rest = await readVertexRestPackage(this.cs.restMembers, m);
         mesh = { n: rest.n, faces: rest.faces, original: true };
+        // UVs, colours and the base colour texture of original.surface (null without one)
+        this.surface = await readSurface(this.cs.restMembers, m, rest.att, +get(m, 'original', 'faces'));
+        if (this.surface) this.api.stats.surface = this.surface.info;
         if (m.stream.basis != null) { // the residual basis: a dense correction set per frame
           this.basis = basisInfo(m.stream.basis);
           const d = this.cs.restMembers.get('basis');
@@ -288,7 +293,7 @@ class Player {
         method: m.skinning.method, bones: b,
         video: v ? { pw: v.pw, ph: v.ph, maxValue: v.maxValue } : null,
         fix: fx || this.basis ? { domain: fx ? fx.domain || 'texel' : 'vertex' } : null,
-      });
+      }, this.surface);
       this.api.stats.gpuSetupMs = performance.now() - ts;
       this.restMs = performance.now() - t0;
       this.api.stats.restReadyAtMs = performance.now() - this.t0;
@@ -453,14 +458,30 @@ class Player {
     this.api.setFrame = (f) => this.seek(f);
     this.api.bench = (n) => this.bench(n);
     this.api.pause = () => this.play(false);
-    this.api.renderReference = (positions) => {
+    // a rendering of positions given by the caller (the tests: the Python decoder's, or the
+    // input's), with optionally a surface given too: {uv, colors, factor, faces (lists), image
+    // (base64 of the image file's bytes), mimeType, sampler (a glTF sampler object)}
+    this.api.renderReference = async (positions, surface = null) => {
       this.play(false);
+      let ref = null;
+      if (surface) {
+        const f32 = (a) => (a ? Float32Array.from(a) : null);
+        const image = surface.image
+          ? await decodeImage(Uint8Array.from(atob(surface.image), (ch) => ch.charCodeAt(0)), surface.mimeType, 'reference image')
+          : null;
+        ref = {
+          uv: f32(surface.uv), colors: f32(surface.colors), factor: surface.factor || [1, 1, 1, 1], image,
+          sampler: samplerParams(surface.sampler), faces: surface.faces ? Uint32Array.from(surface.faces) : null,
+        };
+      }
       const { mvp, eye } = this.mvp();
       const l = eye.map((v, a) => v - this.center[a]);
       const n = Math.hypot(...l);
-      this.renderer.drawReference(Float32Array.from(positions), mvp, l.map((v) => v / n));
+      this.renderer.drawReference(Float32Array.from(positions), mvp, l.map((v) => v / n), ref);
       return this.canvas.toDataURL('image/png'); // same task as the draw: the buffer is not preserved
     };
+    // the decoded surface attributes (tests): uv / normals / colors as lists, input vertex order
+    this.api.surfaceAttributes = () => Object.fromEntries(Object.entries(this.rest.att || {}).map(([k, a]) => [k, Array.from(a)]));
     this.api.snapshot = () => { this.redraw(); return this.canvas.toDataURL('image/png'); };
   }
 

@@ -35,6 +35,31 @@ function texture(gl, internal, format, type, w, h, data) {
   return t;
 }
 
+/**
+ * The base colour texture of a surface (surface.js): an ImageBitmap as stored (glTF's UV origin is
+ * the image's top left, WebGL's first row: no flip), with the glTF sampler's filters and wraps.
+ */
+export function imageTexture(gl, image, sampler) {
+  const t = gl.createTexture();
+  gl.bindTexture(gl.TEXTURE_2D, t);
+  gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+  gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+  gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
+  gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, image);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, sampler.min);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, sampler.mag);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, sampler.wrapS);
+  gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, sampler.wrapT);
+  if (sampler.mipmaps) gl.generateMipmap(gl.TEXTURE_2D);
+  return t;
+}
+
+/** (a_uv, a_color) arrays of n vertices for a surface: zeros without UVs, ones without colours. */
+function surfaceArrays(surface, n) {
+  return [['a_uv', surface.uv || new Float32Array(2 * n), 2, false],
+    ['a_color', surface.colors || new Float32Array(4 * n).fill(1), 4, false]];
+}
+
 /** Unique undirected edges of a triangle list, for the wireframe. */
 function edges(F) {
   const seen = new Set();
@@ -72,9 +97,10 @@ export class Renderer {
    * Upload what never changes. `rest` from decoder.readRestPackage (texels) or
    * vertices.readVertexRestPackage (`domain` "vertices": rest, bones, weights, centers per input
    * vertex); `mesh` {n output vertices, faces, and for texels: texels (3 per vertex), bary (3 per
-   * vertex), original}; `anim` {method, bones, video {pw, ph, maxValue} or null, fix {domain} or null}.
+   * vertex), original}; `anim` {method, bones, video {pw, ph, maxValue} or null, fix {domain} or null};
+   * `surface` from surface.readSurface (UVs, colours, base colour factor and texture) or null.
    */
-  setup(rest, mesh, anim) {
+  setup(rest, mesh, anim, surface = null) {
     const gl = this.gl;
     const vertices = rest.domain === 'vertices';
     const W = vertices ? 1 : rest.W, H = vertices ? 1 : rest.H;
@@ -90,7 +116,11 @@ export class Renderer {
       dt: anim.video
         ? texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, anim.video.pw, 3 * anim.video.ph, null)
         : texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, 1, 1, new Uint16Array(1)),
+      base: surface && surface.image
+        ? imageTexture(gl, surface.image, surface.sampler)
+        : texture(gl, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, 1, 1, new Uint8Array([255, 255, 255, 255])),
     };
+    this.surface = surface;
     // correction target: W x H texels (texel domain) or fixW x ceil(n / fixW) (vertex domain)
     const nOut = mesh.n;
     this.nOut = nOut;
@@ -113,6 +143,7 @@ export class Renderer {
     const arrays = vertices
       ? [['a_rest', rest.rest, 3, false], ['a_bones', rest.bones, 4, true], ['a_weights', rest.weights, 4, false]]
         .concat(rest.centers ? [['a_center', rest.centers, 3, false]] : [])
+        .concat(surface ? surfaceArrays(surface, mesh.n) : [])
       : [['a_texel', mesh.texels, 3, true], ['a_bary', mesh.bary, 3, false]];
     const buffers = arrays.map(([name, data, size, isInt]) => {
       const b = gl.createBuffer();
@@ -196,7 +227,10 @@ export class Renderer {
     gl.uniform1i(L.u_restDomain, vertices ? 1 : 0);
     gl.uniform3fv(L.u_offset, rest.offset);
     gl.uniform3fv(L.u_size, rest.size);
-    const units = ['mcgim', 'ism', 'wsm', 'cor', 'dt', 'pose', 'fix'];
+    gl.uniform1i(L.u_surface, surface ? 1 : 0);
+    gl.uniform1i(L.u_textured, surface && surface.image ? 1 : 0);
+    gl.uniform4fv(L.u_baseColor, surface ? surface.factor : [1, 1, 1, 1]);
+    const units = ['mcgim', 'ism', 'wsm', 'cor', 'dt', 'pose', 'fix', 'base'];
     units.forEach((name, i) => gl.uniform1i(L[`u_${name}`], i));
     this.units = units;
   }
@@ -272,36 +306,67 @@ export class Renderer {
     gl.bindVertexArray(null);
   }
 
-  /** Draw given positions (Float32Array 3 n, output vertex order) with the same faces and shading. */
-  drawReference(positions, mvp, light) {
+  /**
+   * Draw given positions (Float32Array 3 n, output vertex order) with the same faces and shading.
+   * `ref` (or null: the plain shading) draws a surface given elsewhere too: {uv: Float32Array (2 n),
+   * colors: Float32Array (4 n) or null, factor [r, g, b, a], image: ImageBitmap or null, sampler,
+   * faces: Uint32Array (3 m) or null (the decoded faces)}.
+   */
+  drawReference(positions, mvp, light, ref = null) {
     const gl = this.gl;
     if (!this.refProg) {
       this.refProg = program(gl, REF_VERTEX_SHADER, FRAGMENT_SHADER);
       this.refVao = gl.createVertexArray();
       gl.bindVertexArray(this.refVao);
-      this.refBuf = gl.createBuffer();
-      gl.bindBuffer(gl.ARRAY_BUFFER, this.refBuf);
-      const loc = gl.getAttribLocation(this.refProg, 'a_pos');
-      gl.enableVertexAttribArray(loc);
-      gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 0, 0);
-      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf);
+      this.refBufs = {};
+      for (const [name, size] of [['a_pos', 3], ['a_uv', 2], ['a_color', 4]]) {
+        const b = this.refBufs[name] = gl.createBuffer();
+        gl.bindBuffer(gl.ARRAY_BUFFER, b);
+        const loc = gl.getAttribLocation(this.refProg, name);
+        if (loc < 0) continue;
+        gl.enableVertexAttribArray(loc);
+        gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
+      }
       gl.bindVertexArray(null);
     }
-    gl.bindBuffer(gl.ARRAY_BUFFER, this.refBuf);
-    gl.bufferData(gl.ARRAY_BUFFER, positions, gl.STREAM_DRAW);
+    const n = positions.length / 3;
+    const arrays = { a_pos: positions, ...Object.fromEntries(surfaceArrays(ref || {}, n).map((a) => [a[0], a[1]])) };
+    for (const [name, data] of Object.entries(arrays)) {
+      gl.bindBuffer(gl.ARRAY_BUFFER, this.refBufs[name]);
+      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STREAM_DRAW);
+    }
     gl.bindBuffer(gl.ARRAY_BUFFER, null);
+    let tex = null, faces = null;
+    if (ref && ref.image) tex = imageTexture(gl, ref.image, ref.sampler);
+    gl.bindVertexArray(this.refVao);
+    if (ref && ref.faces) {
+      faces = gl.createBuffer();
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, faces);
+      gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ref.faces, gl.STREAM_DRAW);
+    } else {
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf); // the faces of the file shown now
+    }
     const c = this.canvas;
     gl.viewport(0, 0, c.width, c.height);
     gl.clearColor(0.93, 0.94, 0.96, 1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     gl.enable(gl.DEPTH_TEST);
     gl.useProgram(this.refProg);
-    gl.uniformMatrix4fv(gl.getUniformLocation(this.refProg, 'u_mvp'), false, mvp);
-    gl.uniform3fv(gl.getUniformLocation(this.refProg, 'u_light'), light);
-    gl.uniform1i(gl.getUniformLocation(this.refProg, 'u_wire'), 0);
-    gl.bindVertexArray(this.refVao);
-    gl.drawElements(gl.TRIANGLES, this.nTri, gl.UNSIGNED_INT, 0);
+    const u = (name) => gl.getUniformLocation(this.refProg, name);
+    gl.uniformMatrix4fv(u('u_mvp'), false, mvp);
+    gl.uniform3fv(u('u_light'), light);
+    gl.uniform1i(u('u_wire'), 0);
+    gl.uniform1i(u('u_surface'), ref ? 1 : 0);
+    gl.uniform1i(u('u_textured'), tex ? 1 : 0);
+    gl.uniform4fv(u('u_baseColor'), ref && ref.factor ? ref.factor : [1, 1, 1, 1]);
+    gl.uniform1i(u('u_base'), 0);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.drawElements(gl.TRIANGLES, faces ? ref.faces.length : this.nTri, gl.UNSIGNED_INT, 0);
     gl.bindVertexArray(null);
+    if (faces) gl.deleteBuffer(faces);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    if (tex) gl.deleteTexture(tex);
   }
 
   /** Positions the vertex shader computes for the uploaded frame: Float32Array (3 n). */

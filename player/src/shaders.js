@@ -43,8 +43,12 @@ in vec3 a_rest;               // rest_domain "vertices": rest position,
 in ivec4 a_bones;             // bone indices,
 in vec4 a_weights;            // weights (sum one)
 in vec3 a_center;             // and ORCS center of the vertex
+in vec2 a_uv;                 // surface (original.surface): UV set 0,
+in vec4 a_color;              // COLOR_0 (1, 1, 1, 1 without)
 
 out vec3 v_pos;
+out vec2 v_uv;
+out vec4 v_color;
 ${MAPS_GLSL}
 vec4 poseRow(int bone, int r) { return texelFetch(u_pose, ivec2(4 * bone + r, 0), 0); }
 
@@ -130,21 +134,39 @@ void main() {
   }
   if (u_fixDomain == 2) P += texelFetch(u_fix, ivec2(gl_VertexID % u_fixW, gl_VertexID / u_fixW), 0).xyz;
   v_pos = P;
+  v_uv = a_uv;
+  v_color = a_color;
   gl_Position = u_mvp * vec4(P, 1.0);
 }
 `;
 
+// Flat shading (the face normal from dFdx / dFdy of the position, lit from the eye). Without a
+// surface (u_surface 0) a fixed grey-blue; with one, the glTF base colour: the material's factor
+// times the vertex colour times the base colour texture at the UV (sampled as stored, glTF's UV
+// origin top left as the image's first row: uploaded without a flip), times 0.3 + 0.7 d.
 export const FRAGMENT_SHADER = `#version 300 es
 precision highp float;
 in vec3 v_pos;
+in vec2 v_uv;
+in vec4 v_color;
 uniform int u_wire;
 uniform vec3 u_light;
+uniform int u_surface;        // 0 plain shading, 1 base colour
+uniform int u_textured;       // 1: the base colour texture is bound to u_base
+uniform vec4 u_baseColor;     // baseColorFactor
+uniform sampler2D u_base;
 out vec4 color;
 void main() {
   if (u_wire == 1) { color = vec4(0.08, 0.1, 0.14, 1.0); return; }
   vec3 n = normalize(cross(dFdx(v_pos), dFdy(v_pos)));
   float d = abs(dot(n, u_light));
-  color = vec4(vec3(0.25, 0.27, 0.3) + d * vec3(0.62, 0.55, 0.45), 1.0);
+  if (u_surface == 0) {
+    color = vec4(vec3(0.25, 0.27, 0.3) + d * vec3(0.62, 0.55, 0.45), 1.0);
+    return;
+  }
+  vec4 base = u_baseColor * v_color;
+  if (u_textured == 1) base *= texture(u_base, v_uv);
+  color = vec4(base.rgb * (0.3 + 0.7 * d), 1.0);
 }
 `;
 
@@ -176,7 +198,11 @@ void main() { color = vec4(v_value, 0.0); }
 export const REF_VERTEX_SHADER = `#version 300 es
 precision highp float;
 in vec3 a_pos;
+in vec2 a_uv;
+in vec4 a_color;
 uniform mat4 u_mvp;
 out vec3 v_pos;
-void main() { v_pos = a_pos; gl_Position = u_mvp * vec4(a_pos, 1.0); }
+out vec2 v_uv;
+out vec4 v_color;
+void main() { v_pos = a_pos; v_uv = a_uv; v_color = a_color; gl_Position = u_mvp * vec4(a_pos, 1.0); }
 `;

@@ -38,8 +38,31 @@ function varintOrder(raw, n) {
 }
 
 /**
+ * The mesh member's surface attributes (decodeDracoMesh `att`, per Draco vertex) in the input's
+ * vertex order: Draco vertex j is input vertex idx[j] (the copies of a split vertex carry its
+ * values; the last copy's are kept, as numpy's rest[idx] = a does); normals made unit length.
+ */
+function surfaceAttributes(att, idx, n) {
+  const out = {};
+  for (const [key, a] of Object.entries(att)) {
+    const c = a.length / idx.length;
+    const b = new Float32Array(c * n);
+    for (let j = 0; j < idx.length; j++) for (let k = 0; k < c; k++) b[c * idx[j] + k] = a[c * j + k];
+    if (key === 'normals') {
+      for (let i = 0; i < n; i++) {
+        const l = Math.max(Math.hypot(b[3 * i], b[3 * i + 1], b[3 * i + 2]), 1e-30);
+        for (let k = 0; k < 3; k++) b[3 * i + k] /= l;
+      }
+    }
+    out[key] = b;
+  }
+  return out;
+}
+
+/**
  * `mesh` member -> {rest: Float32Array (3n, input order), faces: Uint32Array (3m, input numbering),
- * order: Int32Array (n): Draco vertex j is input vertex order[j] (the traversal order)}.
+ * order: Int32Array (n): Draco vertex j is input vertex order[j] (the traversal order), att: the
+ * surface attributes in input order (uv 2n, normals 3n, colors 4n, each where the mesh has them)}.
  * Layout "draco": the Draco mesh alone, each vertex carrying its input index as a generic uint32
  * attribute; "draco-order": a 4-byte little-endian length, the Draco mesh, then the xz'd input
  * indices in Draco's vertex order as LEB128 varints of zigzag differences (the first from 0).
@@ -54,13 +77,13 @@ export async function decodeVertexMesh(data, n, m, layout = 'draco') {
       throw new FormatError(`mesh member holds ${np} vertices and ${nf} faces, the manifest ${n} and ${m}`);
     }
   };
-  let P, Fd, idx;
+  let P, Fd, idx, att;
   if (layout === 'draco') {
-    ({ P, Fd, G: idx } = await decodeDracoMesh(data, 'mesh member', check, true));
+    ({ P, Fd, G: idx, att } = await decodeDracoMesh(data, 'mesh member', check, true));
   } else if (layout === 'draco-order') {
     const size = data.length >= 4 ? view(data).getUint32(0, true) : Infinity;
     if (size > data.length - 4) throw new FormatError(`mesh member is corrupt: it holds ${data.length} bytes, fewer than its Draco mesh`);
-    ({ P, Fd } = await decodeDracoMesh(data.subarray(4, 4 + size), 'mesh member', check));
+    ({ P, Fd, att } = await decodeDracoMesh(data.subarray(4, 4 + size), 'mesh member', check));
     const raw = await unxz(data.subarray(4 + size), "mesh member's vertex order");
     idx = varintOrder(raw, p);
   } else {
@@ -86,7 +109,7 @@ export async function decodeVertexMesh(data, n, m, layout = 'draco') {
     rest[3 * v + 2] = P[3 * j + 2];
   }
   if (t !== n) throw new FormatError("mesh member's input indices do not cover the vertices once each (copies of split vertices aside)");
-  return { rest, faces: renumberFaces(Fd, idx, 'mesh member'), order };
+  return { rest, faces: renumberFaces(Fd, idx, 'mesh member'), order, att: surfaceAttributes(att, idx, n) };
 }
 
 /** A stream of values of w bytes (w = 2: all high bytes, then all low bytes) at `at`, count `len`. */
@@ -291,10 +314,10 @@ export async function readVertexRestPackage(members, m) {
   const offset = get(m, 'model', 'offset').map(Number);
   const size = [].concat(get(m, 'model', 'size')).map(Number);
   while (size.length < 3) size.push(size[0]);
-  const { rest, faces, order } = await decodeVertexMesh(need('mesh'), n, nf, o.mesh);
+  const { rest, faces, order, att } = await decodeVertexMesh(need('mesh'), n, nf, o.mesh);
   const K = +get(m, 'original', 'influences'), bits = +get(m, 'original', 'weight_bits');
   const w = await decodeVertexWeights(need('weights'), order, K, bits, bones, o.weights, faces);
   let centers = null;
   if (get(m, 'skinning', 'method') === 'orcs') centers = await decodeVertexCenters(need('centers'), order, offset, size);
-  return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size };
+  return { domain: 'vertices', n, rest, faces, order, bones: w.bones, weights: w.weights, centers, offset, size, att };
 }

@@ -246,7 +246,7 @@ class Player {
       const conn = m.connectivity || 'gim';
       let rest, mesh;
       if (this.restDomain === 'vertices') {
-        // the input mesh itself: rest positions, faces and influences per vertex (no textures)
+        // the input mesh itself: rest positions, faces and influences per vertex (no geometry image)
         rest = await readVertexRestPackage(this.cs.restMembers, m);
         mesh = { n: rest.n, faces: rest.faces, original: true };
         // UVs, colours and the base colour texture of original.surface (null without one)

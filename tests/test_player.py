@@ -164,9 +164,9 @@ def _snapshot(browser, script="return window.skingim.snapshot()", *args) -> np.n
 def _reference_surface(surface, faces=None) -> dict | None:
     """What window.skingim.renderReference draws beside the positions, from a `skingim.animation.Surface`
     (the input's, or the Python decoder's): UV set 0, COLOR_0, and the base colour (factor and
-    texture image bytes with its sampler) of the first face's material; None without UVs or colours.
-    `faces` (m,3) are drawn instead of the player's decoded ones when given."""
-    if surface is None or (not surface.uv and surface.colors is None):
+    texture image bytes with its sampler) of the first face's material; None without a surface (the
+    plain shading). `faces` (m,3) are drawn instead of the player's decoded ones when given."""
+    if surface is None or surface.is_empty():
         return None
     out = {"uv": None if not surface.uv else np.asarray(surface.uv[0]).ravel().tolist(),
            "colors": None if surface.colors is None else np.asarray(surface.colors).ravel().tolist(),

@@ -141,8 +141,8 @@ def write_assets(out: Path, datasets, frames, cached, source_path) -> list:
                     p = min(ok, key=lambda x: x["bytes"])
                     md.append(
                         f"- bound {b} %: ours {o['bytes']:,} B (HD max {o['hd_max_pct']:.3f} %) "
-                        f"against gltfpack `{p['setting']}` {p['bytes']:,} B (HD max {p['hd_max_pct']:.3f} %): ratio "
-                        f"{o['bytes'] / p['bytes']:.2f}"
+                        f"against gltfpack `{p['setting']}` {p['bytes']:,} B "
+                        f"(HD max {p['hd_max_pct']:.3f} %): ratio {o['bytes'] / p['bytes']:.2f}"
                     )
                 else:
                     md.append(

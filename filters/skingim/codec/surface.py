@@ -21,8 +21,8 @@ an engine does with a skinned normal).
 
 Member ``materials`` (UTF-8 JSON): the glTF material, texture and sampler objects as the input had
 them, ``images`` [{"mimeType", "member"}] and ``face_material`` as runs [[material, count], ...] in
-the order of the decoded faces (`skingim.codec.faces.canonical_faces`, the mesh member's); each image is its own member ``image_<i>``, the bytes of the input's file, not
-re-encoded.
+the order of the decoded faces (`skingim.codec.faces.canonical_faces`, the mesh member's); each
+image is its own member ``image_<i>``, the bytes of the input's file, not re-encoded.
 """
 
 from __future__ import annotations

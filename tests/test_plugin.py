@@ -204,6 +204,26 @@ def test_encode_then_decode_through_the_filters(pml, horse, tmp_path):
     assert err["avg_mean_pct"] < 1.0 and err["max_max_pct"] <= 1.5 * bound
 
 
+def test_decoded_layers_carry_uvs_and_the_texture(pml, datasets, tmp_path):
+    """A textured glTF decodes into layers with its UVs (vertex and wedge) and its texture image."""
+    from skingim.encoder import encode_animation
+    from skingim.io import load_animation
+
+    anim = load_animation(datasets / "cesiumman" / "CesiumMan.glb")
+    path = tmp_path / "cesiumman.sgim"
+    encode_animation(anim, path)
+    ms = pml.MeshSet()
+    ms.apply_skingim_decode(input_path=str(path), frame_start=3, frame_stop=5)
+    assert ms.mesh_number() == 2
+    m = ms.current_mesh()
+    assert m.has_vertex_tex_coord() and m.has_wedge_tex_coord()
+    uv = m.vertex_tex_coord_matrix()
+    np.testing.assert_allclose(np.column_stack([uv[:, 0], 1 - uv[:, 1]]), anim.surface.uv[0], atol=2.0 / 4095)
+    tex = m.textures()
+    assert list(tex) == ["texture_0.jpg"]
+    assert (tex["texture_0.jpg"].width(), tex["texture_0.jpg"].height()) == (1024, 1024)
+
+
 # --------------------------------------------------------------------------------------------------
 # Hausdorff errors inside MeshLab: the plugin's vcglib sampler instead of pymeshlab
 FLOAT_PLUGIN = pymeshlab_plugin.plugin_path().with_name("libfilter_skingim_float.so")

@@ -172,11 +172,14 @@ class Layer:
 
 @dataclass
 class NewLayer:
-    """A mesh layer a filter adds to the document: V (n,3) float64, F (m,3) int64."""
+    """A mesh layer a filter adds to the document: V (n,3) float64, F (m,3) int64, and optionally
+    per-vertex UVs (n,2) (glTF convention, v down) with one texture image (name, file bytes)."""
 
     name: str
     V: np.ndarray
     F: np.ndarray
+    uv: np.ndarray | None = None
+    texture: tuple[str, bytes] | None = None
 
 
 @dataclass
@@ -361,13 +364,45 @@ def _apply_decode(layers: list[Layer], p: dict, progress: Progress) -> FilterRes
     new = []
     stem = Path(path).stem
     total = max(1, (dec.n_frames if stop < 0 else stop) - start)
+    uv, texture = _layer_surface(dec.surface)
     for k, V in enumerate(dec.frames(start, None if stop < 0 else stop)):
-        new.append(NewLayer(f"{stem} frame {start + k:04d}", np.asarray(V, dtype=np.float64), F))
+        new.append(NewLayer(f"{stem} frame {start + k:04d}", np.asarray(V, dtype=np.float64), F, uv, texture))
         progress(k + 1, total, "decoding")
     if not new:
         raise SkingimError(f"frame range [{start}, {stop}) of {path} is empty")
     return FilterResult({"frames": len(new), "vertices": int(len(new[0].V)), "faces": int(len(F))}, new,
                         [f"skingim: decoded {len(new)} frames of {path}"])
+
+
+def _rgba(data: bytes) -> np.ndarray | None:
+    """An image file's bytes -> (h,w,4) uint8 RGBA, rows top first (None when OpenCV cannot read it)."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        return None
+    if img.dtype != np.uint8:
+        img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255).round().astype(np.uint8)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    code = cv2.COLOR_BGRA2RGBA if img.shape[2] == 4 else cv2.COLOR_BGR2RGBA
+    return np.ascontiguousarray(cv2.cvtColor(img, code))
+
+
+def _layer_surface(sf) -> tuple[np.ndarray | None, tuple[str, bytes] | None]:
+    """The UV set 0 and the base colour texture of the first textured material of a decoded surface
+    (a MeshLab layer holds one texture per vertex UV here)."""
+    if sf is None or not sf.uv:
+        return None, None
+    for mat in sf.materials:
+        tex = mat.get("pbrMetallicRoughness", {}).get("baseColorTexture", {}).get("index")
+        if tex is not None and 0 <= tex < len(sf.textures):
+            src = sf.textures[tex].get("source")
+            if src is not None and 0 <= src < len(sf.images):
+                mime, data = sf.images[src]
+                ext = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp"}.get(mime, "bin")
+                return sf.uv[0], (f"texture_{src}.{ext}", bytes(data))
+    return sf.uv[0], None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -708,6 +743,15 @@ def _meshlab_apply(name: str, request_json: str) -> tuple[str, bytes]:
             blob += V.tobytes()
             entry["f_offset"] = len(blob)
             blob += F.tobytes()
+            if lay.uv is not None:
+                entry["uv_offset"] = len(blob)
+                blob += np.ascontiguousarray(lay.uv, dtype="<f8").reshape(len(V), 2).tobytes()
+            if lay.texture is not None:
+                rgba = _rgba(lay.texture[1])
+                if rgba is not None:
+                    entry.update(texture_name=lay.texture[0], texture_offset=len(blob),
+                                 texture_width=int(rgba.shape[1]), texture_height=int(rgba.shape[0]))
+                    blob += rgba.tobytes()
             new.append(entry)
         reply = {"values": _flat_values(result.values), "layers": new, "log": result.log}
         return json.dumps(reply), bytes(blob)

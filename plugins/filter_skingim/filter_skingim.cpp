@@ -10,6 +10,7 @@
 #include <QJsonArray>
 #include <QJsonDocument>
 #include <QJsonObject>
+#include <QImage>
 
 #include <cstdint>
 #include <cstring>
@@ -362,6 +363,35 @@ std::map<std::string, QVariant> FilterSkingimPlugin::applyFilter(
 					throw MLException("skingim: new layer face index out of range");
 				cm.face[size_t(f)].V(c) = &cm.vert[size_t(t[c])];
 			}
+		}
+		// Optional surface: per-vertex UVs (float64 (n,2), glTF convention, v down) and one texture
+		// image (the file's own bytes, decoded by Qt), set as vertex and wedge texture coordinates.
+		const qint64 uo = o.contains("uv_offset") ? o["uv_offset"].toVariant().toLongLong() : -1;
+		if (uo >= 0) {
+			if (uo + n * 16 > qint64(r.blob.size()))
+				throw MLException("skingim: new layer UVs out of range");
+			mm->updateDataMask(MeshModel::MM_VERTTEXCOORD | MeshModel::MM_WEDGTEXCOORD);
+			const char* ub = r.blob.data() + uo;
+			for (qint64 i = 0; i < n; ++i) {
+				double t[2];
+				std::memcpy(t, ub + 16 * i, 16);
+				cm.vert[size_t(i)].T().U() = Scalarm(t[0]);
+				cm.vert[size_t(i)].T().V() = Scalarm(1.0 - t[1]);
+				cm.vert[size_t(i)].T().N() = 0;
+			}
+			for (qint64 f = 0; f < m; ++f)
+				for (int c = 0; c < 3; ++c)
+					cm.face[size_t(f)].WT(c) = cm.face[size_t(f)].V(c)->T();
+		}
+		// The texture as RGBA8 pixels, rows top first (decoded in Python: the host's Qt may lack the
+		// image format plugins).
+		const qint64 to = o.contains("texture_offset") ? o["texture_offset"].toVariant().toLongLong() : -1;
+		const int tw = o["texture_width"].toInt(), th = o["texture_height"].toInt();
+		if (to >= 0 && tw > 0 && th > 0) {
+			if (to + qint64(tw) * th * 4 > qint64(r.blob.size()))
+				throw MLException("skingim: new layer texture out of range");
+			QImage img(reinterpret_cast<const uchar*>(r.blob.data() + to), tw, th, tw * 4, QImage::Format_RGBA8888);
+			mm->addTexture(o["texture_name"].toString().toStdString(), img.convertToFormat(QImage::Format_ARGB32));
 		}
 		mm->updateBoxAndNormals();
 		added.emplace_back(cm.vn, cm.fn);

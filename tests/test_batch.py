@@ -164,3 +164,75 @@ def test_key_follows_content_and_settings(corpus, tmp_path):
     assert plan_batch([src], tmp_path / "o", EncodeSettings(width=32, bones=5, dt="off"))[0].key != key
     src.write_bytes(corpus["sydney_b"].read_bytes())
     assert plan_batch([src], tmp_path / "o", settings)[0].key != key
+
+
+def _victim(corpus, tmp_path):
+    """A copy of a good clip under another name: the kill hook picks its worker by the name."""
+    victim = tmp_path / "victim.npz"
+    victim.write_bytes(corpus["bone_a"].read_bytes())
+    return str(victim)
+
+
+def test_pool_worker_killed_loses_only_its_input(corpus, tmp_path, capsys, monkeypatch):
+    """A worker process SIGKILLs itself (a real kill of a real process, as the OOM killer would) on
+    one input, on its first try and on its retry: that input alone fails, naming the signal; the
+    inputs queued behind it and those on the other worker are encoded."""
+    from skingim.batch import KILL_HOOK
+
+    victim = _victim(corpus, tmp_path)
+    monkeypatch.setenv(KILL_HOOK, "victim.npz")
+    out = tmp_path / "killed"
+    inputs = [str(corpus["sydney_a"]), victim, str(corpus["sydney_b"]), str(corpus["bone_a"])]
+    assert main(["batch", *inputs, "-o", str(out), "--workers", "2", *FAST, "--json"]) == 2
+    res = _last_json(capsys)
+    assert (res["encoded"], res["failed"]) == (3, 1)
+    rows = {r["input"]: r for r in res["results"]}
+    assert rows[victim]["status"] == "failed"
+    assert rows[victim]["error"].startswith("worker killed by signal 9") and "retry" in rows[victim]["error"]
+    for inp in (inputs[0], inputs[2], inputs[3]):
+        _check_encoded(rows[inp], out / (rows[inp]["output"].rsplit("/", 1)[-1]))
+    assert not (out / "victim.sgim").exists()
+
+
+def test_pool_worker_killed_once_retry_succeeds(corpus, tmp_path, capsys, monkeypatch):
+    """The worker dies on the input's first try only: the retry in a fresh worker encodes it."""
+    from skingim.batch import KILL_HOOK, KILL_ONCE
+
+    victim = _victim(corpus, tmp_path)
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    monkeypatch.setenv(KILL_HOOK, "victim.npz")
+    monkeypatch.setenv(KILL_ONCE, str(marks))
+    out = tmp_path / "once"
+    inputs = [victim, str(corpus["sydney_a"])]
+    assert main(["batch", *inputs, "-o", str(out), "--workers", "1", *FAST, "--json"]) == 0
+    res = _last_json(capsys)
+    assert (res["encoded"], res["failed"]) == (2, 0)
+    assert (marks / "victim.npz.killed").exists()  # the first worker did die
+    for r in res["results"]:
+        _check_encoded(r, out / r["output"].rsplit("/", 1)[-1])
+
+
+def test_dask_worker_killed_loses_only_its_input(corpus, tmp_path, capsys, monkeypatch):
+    """On a Dask cluster of worker processes (nannies restart them), the killed task is rerun by the
+    scheduler (allowed-failures 1 here: two tries), then reported as KilledWorker for that input."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+    from skingim.batch import KILL_HOOK
+
+    victim = _victim(corpus, tmp_path)
+    monkeypatch.setenv(KILL_HOOK, "victim.npz")
+    out = tmp_path / "dask_killed"
+    inputs = [str(corpus["sydney_a"]), victim, str(corpus["bone_a"])]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=None) as cluster:
+        args = ["batch", *inputs, "-o", str(out), "--scheduler", cluster.scheduler_address, *FAST, "--json"]
+        assert main(args) == 2
+    res = _last_json(capsys)
+    assert (res["encoded"], res["failed"]) == (2, 1)
+    rows = {r["input"]: r for r in res["results"]}
+    assert rows[victim]["status"] == "failed" and "KilledWorker" in rows[victim]["error"]
+    assert rows[victim]["error"].startswith("worker killed while encoding it")
+    for inp in (inputs[0], inputs[2]):
+        _check_encoded(rows[inp], out / (rows[inp]["output"].rsplit("/", 1)[-1]))

@@ -20,14 +20,20 @@ fixed); the summary files DIR/batch_summary.csv and .jsonl are rewritten by ever
 `run_batch` encodes the jobs on a local process pool (`workers` processes) or on a Dask
 distributed cluster (`scheduler` address; workers must see the same file system). Each job runs
 `encode_job` on a worker, which catches its own failure: a bad input becomes a row with status
-"failed" and a one-line error and never stops the others. After each encode the output is decoded
-and compared with the input (vertex errors in percent of each frame's bbox diagonal with
-connectivity "original", symmetric Hausdorff with "gim"). Outputs are written atomically by the
-encoder, records and summaries through `skingim.outputs.atomic_file`.
+"failed" and a one-line error and never stops the others. A worker process that dies (SIGKILL from
+the OOM killer, a segfault in a native library) loses only the input it held: the local pool gives
+each process one job at a time, runs that input once more in a fresh process, then reports it
+failed ("worker killed by signal 9 while encoding it, also on its retry in a fresh worker"); on
+Dask the scheduler reruns the task on other workers (`distributed.scheduler.allowed-failures`,
+default 3 reruns) and batch reports the `KilledWorker` it ends in for that input alone.
+After each encode the output is decoded and compared with the input (vertex errors in percent of
+each frame's bbox diagonal with connectivity "original", symmetric Hausdorff with "gim"). Outputs
+are written atomically by the encoder, records and summaries through `skingim.outputs.atomic_file`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -261,6 +267,7 @@ def encode_job(job: Job, settings: EncodeSettings) -> dict:
     from skingim.io import load_animation
     from skingim.outputs import atomic_file
 
+    _test_kill_hook(job)
     t0 = time.perf_counter()
     row = {"input": job.input, "output": job.output}
     src, dst = job.src, job.dst
@@ -278,6 +285,32 @@ def encode_job(job: Job, settings: EncodeSettings) -> dict:
         row.update(status="failed", error=_one_line(e))
     row["seconds"] = time.perf_counter() - t0
     return row
+
+
+KILL_HOOK = "SKINGIM_TEST_KILL_WORKER"  # tests: input file names (os.pathsep-separated) whose worker dies
+KILL_ONCE = "SKINGIM_TEST_KILL_ONCE"  # tests: a folder; with it each named input kills its worker once
+
+
+def _test_kill_hook(job: Job) -> None:
+    """The tests' way to kill a real worker process: a worker (never the process that runs the
+    batch) given an input named in $SKINGIM_TEST_KILL_WORKER sends itself SIGKILL, as the kernel's OOM
+    killer would; with $SKINGIM_TEST_KILL_ONCE only the first time (a mark file in that folder)."""
+    import multiprocessing
+    import signal
+
+    names = os.environ.get(KILL_HOOK)
+    if not names or multiprocessing.parent_process() is None:
+        return
+    name = Path(job.input).name
+    if name not in names.split(os.pathsep):
+        return
+    marks = os.environ.get(KILL_ONCE)
+    if marks:
+        try:
+            open(os.path.join(marks, name + ".killed"), "x").close()
+        except FileExistsError:
+            return
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _row_figures(summary: dict) -> dict:
@@ -323,16 +356,116 @@ def run_batch(jobs: list[Job], settings: EncodeSettings, *, workers: int | None 
 
 
 def _run_pool(items, settings, workers, scheduler):
+    """Jobs on `workers` spawned processes of our own, one job at a time per process, so a process
+    that dies (SIGKILL from the OOM killer, a segfault in a native library) is known to have died on
+    the job it held: that job is retried once in a fresh process, then reported failed with the
+    cause; the other jobs go on (a `ProcessPoolExecutor` would fail every pending job)."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from collections import deque
+    from multiprocessing.connection import wait
 
+    ctx = multiprocessing.get_context("spawn")  # workers start clean (no copied threads of libraries)
     n = max(1, min(workers or os.cpu_count() or 1, len(items)))
-    # spawn: workers start clean (no copied threads of video / image libraries)
-    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(encode_job, job, settings): (i, job) for i, job in items}
-        for fut in as_completed(futures):
-            i, job = futures[fut]
-            yield i, _result_or_failure(fut, job)
+    queue = deque(items)
+    attempts: dict[int, int] = {}
+    pool: list[_Worker] = []
+    try:
+        while queue or any(w.job for w in pool):
+            for w in pool:
+                if not (w.job or w.alive()):
+                    w.close()
+            pool = [w for w in pool if w.job or w.alive()]
+            while queue and len(pool) < n:  # a fresh process for every one that ended
+                pool.append(_Worker(ctx, settings))
+            for w in pool:
+                if w.job is None and queue:
+                    i, job = queue.popleft()
+                    if not w.give(i, job):  # the idle process died: the job goes to a new one
+                        queue.appendleft((i, job))
+            busy = [w for w in pool if w.job]
+            wait([w.conn for w in busy] + [w.proc.sentinel for w in busy])
+            for w in busy:
+                i, job = w.job
+                row = w.result()
+                if row is not None:
+                    yield i, row
+                    continue
+                if w.alive():
+                    continue  # still encoding
+                attempts[i] = attempts.get(i, 0) + 1
+                w.job = None
+                if attempts[i] < 2:
+                    queue.appendleft((i, job))  # once more, in a fresh process
+                else:
+                    yield i, {"input": job.input, "output": job.output, "status": "failed",
+                              "error": f"{w.cause()} while encoding it, also on its retry in a fresh "
+                                       "worker", "seconds": None}
+    finally:
+        for w in pool:
+            w.close()
+
+
+class _Worker:
+    """One spawned process running `_worker_loop`, with the (i, job) it is encoding."""
+
+    def __init__(self, ctx, settings):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_loop, args=(child, settings), daemon=True)
+        self.proc.start()
+        child.close()
+        self.job: tuple[int, Job] | None = None
+
+    def alive(self) -> bool:
+        return self.proc.is_alive()
+
+    def give(self, i: int, job: Job) -> bool:
+        try:
+            self.conn.send((i, job))
+        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
+            return False
+        self.job = (i, job)
+        return True
+
+    def result(self) -> dict | None:
+        """The finished job's row (and the process is idle again), or None."""
+        try:
+            if not self.conn.poll():
+                return None
+            i, row = self.conn.recv()
+        except (EOFError, OSError):
+            return None
+        self.job = None
+        return row
+
+    def cause(self) -> str:
+        self.proc.join(5)
+        code = self.proc.exitcode
+        if code is not None and code < 0:
+            return f"worker killed by signal {-code}"
+        return f"worker exited with code {code}"
+
+    def close(self) -> None:
+        if self.proc.is_alive():
+            with contextlib.suppress(OSError):
+                self.conn.send(None)
+            self.proc.join(2)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _worker_loop(conn, settings) -> None:
+    """A pool process: encode the (i, job) pairs it is sent until it gets None."""
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        i, job = msg
+        conn.send((i, encode_job(job, settings)))
 
 
 def _run_dask(items, settings, workers, scheduler):
@@ -358,12 +491,19 @@ def _run_dask(items, settings, workers, scheduler):
 
 
 def _result_or_failure(fut, job: Job) -> dict:
-    """A worker's row, or a failed row when the worker itself died (the pool breaks, Dask gives up)."""
+    """A Dask worker's row, or a failed row when the task itself failed. A worker that dies
+    (SIGKILL, segfault) makes the scheduler run its tasks again on other workers; a task whose
+    workers died `distributed.scheduler.allowed-failures` + 1 times (default 4) ends in
+    `KilledWorker`, reported for that input alone."""
     try:
         return fut.result()
     except Exception as e:
-        return {"input": job.input, "output": job.output, "status": "failed",
-                "error": f"worker failed: {_one_line(e)}", "seconds": None}
+        if type(e).__name__ == "KilledWorker":
+            why = ("worker killed while encoding it, on every worker Dask tried (KilledWorker; the "
+                   "scheduler's distributed.scheduler.allowed-failures sets the retries)")
+        else:
+            why = f"worker failed: {_one_line(e)}"
+        return {"input": job.input, "output": job.output, "status": "failed", "error": why, "seconds": None}
 
 
 # -------------------------------------------------------------------------------------------------

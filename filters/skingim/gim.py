@@ -1179,7 +1179,9 @@ def _unpack_ints(s: str) -> np.ndarray:
 
 
 def _atomic_write(path: Path, data: bytes) -> int:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
+    from skingim.outputs import temp_prefix  # a name `outputs.sweep` recognises after a SIGKILL
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)

@@ -12,14 +12,16 @@ Every command that writes goes through this module:
 * `claim_frame_folder(path, inputs)` / `FrameFolder` write a sequence of frame files: a folder that
   does not exist is created (through a temporary sibling renamed at the end); an existing folder is
   accepted only when it is empty or holds nothing but our own frame files (``frame_NNNN.ply|obj``,
-  ``rest.ply|obj``), whose stale extras are removed once the new frames are in place. Anything else
-  in it is refused: a folder holding other files is never emptied.
+  ``rest.ply|obj``), whose stale extras are removed once the new frames are in place, and our own
+  temporaries (swept when their process is gone). Anything else in it is refused: a folder holding
+  other files is never emptied.
 
 Temporary names start with `TEMP_PREFIX` and carry the writer's process id, so they are
 recognisable. They are removed on an exception, on SIGINT (KeyboardInterrupt) and, once
 `install_signal_handlers()` ran, on SIGTERM / SIGHUP (turned into `SystemExit`, so every ``finally``
-runs). A SIGKILL cannot be caught: `sweep(folder)`, run whenever an output is claimed, removes
-temporaries whose process is gone. Finished files get the permissions of an ordinary
+runs). A SIGKILL cannot be caught: `sweep(folder)`, run whenever an output is claimed (in the
+output's folder, and inside an existing frame folder, where `FrameFolder` puts its temporary),
+removes temporaries whose process is gone. Finished files get the permissions of an ordinary
 ``open(..., "w")`` under the current umask (``mkstemp`` would leave them 0600, ``mkdtemp`` 0700).
 """
 
@@ -38,7 +40,7 @@ from pathlib import Path
 from skingim.errors import SkingimError
 
 __all__ = ["TEMP_PREFIX", "claim_file", "atomic_file", "temp_file", "claim_frame_folder", "FrameFolder",
-           "install_signal_handlers", "sweep", "temp_prefix", "apply_umask", "is_our_frame"]
+           "install_signal_handlers", "sweep", "temp_prefix", "apply_umask", "is_our_frame", "is_temp"]
 
 TEMP_PREFIX = ".skingim-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
@@ -173,6 +175,11 @@ def atomic_file(path, mode: str = "wb") -> Iterator:
         raise
 
 
+def is_temp(name: str) -> bool:
+    """A name of our temporaries (`TEMP_PREFIX`, a process id, a dash); no output or input has one."""
+    return bool(_TEMP_RE.match(name))
+
+
 def is_our_frame(name: str) -> bool:
     """A file name our frame writers produce (frame_NNNN.ply|obj, rest.ply|obj)."""
     return bool(_FRAME_RE.match(name))
@@ -189,9 +196,11 @@ def claim_frame_folder(path, inputs: Iterable = (), ours=is_our_frame, what: str
     if p.exists() or p.is_symlink():
         if not p.is_dir():
             raise SkingimError(f"{p}: exists and is not a folder; this output is a folder")
-        try:
+        if not p.is_symlink():
+            sweep(p)  # FrameFolder writes into an existing folder through a temporary inside it
+        try:  # our temporaries (a killed writer's not yet swept, a running one's) are not foreign
             foreign = sorted(e.name for e in os.scandir(p) if not (e.is_file(follow_symlinks=False)
-                                                                   and ours(e.name)))
+                                                                   and ours(e.name) or is_temp(e.name)))
         except OSError as e:
             raise SkingimError(f"{p}: cannot list the folder ({e.strerror})") from None
         if foreign:

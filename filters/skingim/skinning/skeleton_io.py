@@ -259,7 +259,9 @@ def write_skeleton_json(path, skel: Skeleton, extra: dict | None = None) -> None
 
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".skeleton-", suffix=".json.tmp", dir=folder)
+    from skingim.outputs import temp_prefix  # a name `outputs.sweep` recognises after a SIGKILL
+
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(os.path.basename(path)), suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "w") as fh:
             json.dump(skeleton_to_dict(skel, extra), fh, separators=(",", ":"))

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
+from skingim.errors import SkingimError
 from skingim.outputs import TEMP_PREFIX
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -80,3 +81,57 @@ def test_sigkill_during_decode_into_existing_folder(long_sgim, tmp_path, capsys)
     os.utime(tmp[0], (old, old))
     assert main(["decode", str(long_sgim), "-o", str(frames), "--frames", "0:2"]) == 0
     assert sorted(p.name for p in frames.iterdir()) == [f"frame_{k:04d}.ply" for k in range(2)]
+
+
+@pytest.fixture
+def degenerate_npz(tmp_path) -> Path:
+    """Four frames of ten collinear vertices: every triangle has zero area."""
+    from skingim.io import save_animation
+
+    P = np.zeros((4, 10, 3))
+    P[:, :, 0] = np.arange(10.0)
+    path = tmp_path / "flat.npz"
+    save_animation(Animation(P=P, F=np.array([[0, 1, 2], [2, 3, 4], [5, 6, 7]]), fps=30.0), path)
+    return path
+
+
+def test_python_api_checks_its_input(degenerate_npz, tmp_path):
+    """encode_animation refuses what the CLI refuses, naming the file load_animation read."""
+    from skingim.encoder import encode_animation
+    from skingim.io import load_animation
+
+    for lazy in (False, True):
+        anim = load_animation(degenerate_npz, lazy=lazy)
+        assert anim.source == str(degenerate_npz)
+        with pytest.raises(SkingimError, match=r"flat\.npz: every triangle has zero area"):
+            encode_animation(anim, tmp_path / "flat.sgim", width=32, bones=2, dt="off")
+    assert not list(tmp_path.glob("*.sgim*"))
+    # an Animation built in memory: bad faces, NaN, a skeleton of the wrong size, all one line
+    good = S.twisting_cylinder(n_vertices=200, frames=4)
+    P, F = good["vertices"].astype(np.float64), good["faces"].astype(np.int64)
+    n = P.shape[1]
+    cases = {"out of range 0..": Animation(P=P, F=np.vstack([F, [[0, 1, n]]])),
+             "NaN or infinite": Animation(P=np.where(np.arange(n)[None, :, None] == 7, np.nan, P), F=F),
+             "expected (m, 3)": Animation(P=P, F=F[:, :2]),
+             "expected (frames, n, 3)": Animation(P=P[0], F=F),
+             "do not fit 4 frames": Animation(P=P, F=F, skeleton=Skeleton(
+                 R=good["rotations"][:2], T=good["translations"][:2], W=good["weights"])),
+             "fps must be a positive": Animation(P=P, F=F, fps=-1.0)}
+    for msg, anim in cases.items():
+        anim.name = "clip"
+        with pytest.raises(SkingimError, match=r"^clip.*" + msg.replace("(", r"\(").replace(")", r"\)")):
+            encode_animation(anim, tmp_path / "c.sgim", width=32, bones=2, dt="off")
+
+
+def test_batch_checks_its_inputs(degenerate_npz, tmp_path, capsys):
+    """batch runs the same checks in its workers: the row names the file and the problem."""
+    import json
+
+    out = tmp_path / "out"
+    args = ["batch", str(degenerate_npz), "-o", str(out), "--workers", "1", "--width", "32", "--bones", "2",
+            "--dt", "off", "--no-progress", "--json"]
+    assert main(args) == 2
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    row = res["results"][0]
+    assert row["status"] == "failed"
+    assert row["error"] == f"{degenerate_npz}: every triangle has zero area (nothing to parameterize)"

@@ -46,6 +46,8 @@ class Animation:
     name : str
     skeleton : Skeleton or None
     rest : (n,3) float64 rest pose when the source has one distinct from frame 0, else None
+    source : the path `skingim.io.load_animation` read it from ("" when built in memory); the
+        encoder's input errors name it
     """
 
     P: np.ndarray
@@ -55,6 +57,7 @@ class Animation:
     skeleton: Skeleton | None = None
     rest: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    source: str = ""
 
     @property
     def n_frames(self) -> int:

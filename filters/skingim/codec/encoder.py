@@ -62,9 +62,12 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     -------
     dict summary (the CLI's JSON keys; see `rate_summary`)
     """
+    from skingim.io import check_animation
+
     s = dataclasses.replace(settings or EncodeSettings(), **options).validate()
     report = progress or null_progress
     _check_output(Path(out_path))
+    check_animation(anim)  # the checks of every entry point; messages name anim.source
     t0 = time.perf_counter()
     box = quantization_box(anim, s)
     sk = skeleton_stage(anim, s, report, decompose_params)

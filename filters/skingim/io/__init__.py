@@ -23,7 +23,7 @@ from skingim.io.obj import format_obj, parse_obj
 from skingim.io.ply import format_ply, parse_ply
 
 __all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "natural_key", "check_fps",
-           "require_surface", "write_npz", "write_npz_frames"]
+           "require_surface", "check_animation", "write_npz", "write_npz_frames"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
@@ -88,6 +88,7 @@ def load_animation(path, *, fps: float | None = None, lazy: bool = False) -> Ani
                            ".gltf, .md2, .obj, .ply, .off or .stl)")
     if not anim.name:
         anim.name = _stem(path)
+    anim.source = str(path)
     if fps is not None:
         anim.fps = check_fps(fps, f"{path} (--fps)")
     anim.fps = check_fps(anim.fps, str(path))
@@ -117,6 +118,64 @@ def require_surface(V: np.ndarray, F: np.ndarray, where: str) -> None:
     scale = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
     if not scale > 0 or not (a > 1e-12 * scale * scale).any():
         raise SkingimError(f"{where}: every triangle has zero area (nothing to parameterize)")
+
+
+def check_animation(anim: Animation, where: str | None = None) -> None:
+    """The input checks of every encoder entry point (the CLI, `skingim batch`, the Python API), for
+    an Animation read by `load_animation` or built in memory.
+
+    Checks P (k,n,3) with k, n >= 1 and finite coordinates (an array: every frame; a lazy
+    FrameSource checks each frame when it is read), F (m,3) integers in 0..n-1 with m >= 1, the rest
+    pose and a given skeleton against those shapes, the fps, and that the rest mesh has some area
+    (`require_surface`). `where` (default: the animation's source file, else its name) starts every
+    message.
+
+    Raises
+    ------
+    SkingimError, one line naming `where`.
+    """
+    from skingim.io.frames import FrameSource, frame_blocks
+
+    where = where or anim.source or anim.name or "animation"
+    P = anim.P
+    shape = tuple(P.shape) if isinstance(P, FrameSource) else np.shape(P)
+    if len(shape) != 3 or shape[2] != 3 or shape[0] < 1 or shape[1] < 1:
+        raise SkingimError(f"{where}: vertices have shape {shape}, expected (frames, n, 3) with at least "
+                           "one frame and one vertex")
+    k, n = shape[0], shape[1]
+    if not isinstance(P, FrameSource):
+        if not np.issubdtype(np.asarray(P[:1]).dtype, np.number):
+            raise SkingimError(f"{where}: vertices are not numbers ({np.asarray(P[:1]).dtype})")
+        for a, block in frame_blocks(P, 64):
+            bad = ~np.isfinite(block).all(axis=2)
+            if bad.any():
+                f, i = np.argwhere(bad)[0]
+                raise SkingimError(f"{where} (frame {a + int(f)}): vertex {int(i)} has a NaN or infinite "
+                                   f"coordinate ({int(bad[f].sum())} such vertices)")
+    F = np.asarray(anim.F)
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise SkingimError(f"{where}: faces have shape {F.shape}, expected (m, 3) with at least one triangle")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise SkingimError(f"{where}: face indices are {F.dtype}, not integers")
+    if F.min() < 0 or F.max() >= n:
+        bad = int(np.argmax((F < 0).any(axis=1) | (F >= n).any(axis=1)))
+        raise SkingimError(f"{where}: face {bad} has vertex index {F[bad].tolist()} out of range 0..{n - 1}")
+    if anim.rest is not None:
+        R = np.asarray(anim.rest)
+        if R.shape != (n, 3) or not np.isfinite(R).all():
+            raise SkingimError(f"{where}: the rest pose has shape {R.shape} or a non-finite coordinate, "
+                               f"expected ({n}, 3) finite")
+    sk = anim.skeleton
+    if sk is not None:
+        W, Rs, T = np.asarray(sk.W), np.asarray(sk.R), np.asarray(sk.T)
+        b = W.shape[1] if W.ndim == 2 else -1
+        if W.shape != (n, b) or b < 1 or Rs.shape != (k, b, 3, 3) or T.shape != (k, b, 3):
+            raise SkingimError(f"{where}: skeleton weights {W.shape}, rotations {Rs.shape}, translations "
+                               f"{T.shape} do not fit {k} frames of {n} vertices")
+        if not (np.isfinite(W).all() and np.isfinite(Rs).all() and np.isfinite(T).all()):
+            raise SkingimError(f"{where}: the skeleton holds a NaN or infinite number")
+    check_fps(anim.fps, where)
+    require_surface(anim.rest_pose, F, where)  # nothing to parameterize otherwise
 
 
 def _stem(path: Path) -> str:

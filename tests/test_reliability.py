@@ -135,3 +135,51 @@ def test_batch_checks_its_inputs(degenerate_npz, tmp_path, capsys):
     row = res["results"][0]
     assert row["status"] == "failed"
     assert row["error"] == f"{degenerate_npz}: every triangle has zero area (nothing to parameterize)"
+
+
+def test_archive_bomb_is_refused_with_bounded_memory(tmp_path, capsys):
+    """A .tar.gz of a few hundred kB whose one frame expands to 100 MiB: `info` refuses it from the
+    member's header, before reading it (today's main held the whole frame: 1 GiB for a 1 GiB one)."""
+    import io
+    import tarfile
+    import tracemalloc
+
+    size = 100 << 20
+    bomb = tmp_path / "bomb.tar.gz"
+    with tarfile.open(bomb, "w:gz", compresslevel=1) as tf:
+        ti = tarfile.TarInfo("frames/frame_0000.obj")
+        ti.size = size
+        tf.addfile(ti, io.BytesIO(b" " * size))
+    assert bomb.stat().st_size < 1 << 20
+    tracemalloc.start()
+    try:
+        assert main(["info", str(bomb)]) == 2
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    line = _one_line(capsys)
+    assert str(bomb) in line and "expand to more than" in line and "frame_0000.obj holds 104857600" in line
+    assert peak < 32 << 20, peak
+    # frames that add up past the bound are refused alike: many members, each small
+    many = tmp_path / "many.tar.gz"
+    with tarfile.open(many, "w:gz", compresslevel=1) as tf:
+        for k in range(66):
+            ti = tarfile.TarInfo(f"frames/frame_{k:04d}.obj")
+            ti.size = 1 << 20
+            tf.addfile(ti, io.BytesIO(b" " * ti.size))
+    assert main(["info", str(many)]) == 2
+    assert "expand to more than 67108864 bytes" in _one_line(capsys)
+
+
+@pytest.mark.parametrize("argv", [["encode", "x.npz", "-o", "y.sgim", "--codec", "foo"],
+                                  ["decode", "a.sgim"], ["view", "a.sgim", "--port", "abc"], ["bogus"], []])
+def test_usage_errors_are_one_line(argv, capsys):
+    """argparse's errors are one line and exit 2 like every other user error (no 20-line usage)."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("skingim") and ": error: " in lines[0], lines
+    assert "--help" in lines[0]

@@ -18,8 +18,16 @@ from skingim.errors import SkingimError
 COMMANDS = ["info", "gim", "decompose", "encode", "decode", "eval", "view", "batch"]
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr and exit 2, like every other user error
+    (the usage is in --help; the subcommand parsers are of this class too)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="skingim", description=__doc__.splitlines()[0])
+    parser = Parser(prog="skingim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         try:

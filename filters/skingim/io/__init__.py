@@ -26,6 +26,8 @@ __all__ = ["load_animation", "save_animation", "read_mesh", "validate_frames", "
            "require_surface", "check_animation", "write_npz", "write_npz_frames"]
 
 FRAME_SUFFIXES = (".obj", ".ply")
+ARCHIVE_RATIO = 100  # an archive's frames may expand to this many times its size (text meshes: ~3-10)
+ARCHIVE_FLOOR = 64 << 20  # ... or to this many bytes, whichever is larger
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
 # Stems that name a rest (reference, bind) pose rather than a frame.
 _REST_STEM = re.compile(r"^(rest|reference|ref|bind|base|neutral)([_\-. ].*)?$", re.IGNORECASE)
@@ -337,7 +339,11 @@ def _load_tar(path: Path) -> Animation:
             reason = "empty file"
         raise FormatError(f"{path}: unreadable archive ({reason})") from None
     # Read the members in archive order: seeking backwards in a gzip stream decompresses it again.
+    # The frames read are bounded (ARCHIVE_RATIO times the archive's size, at least ARCHIVE_FLOOR):
+    # a small compressed archive cannot make the reader hold gigabytes.
+    budget = max(ARCHIVE_FLOOR, ARCHIVE_RATIO * path.stat().st_size)
     blobs: dict[str, bytes] = {}
+    total = 0
     with tf:
         try:
             for m in tf:
@@ -345,7 +351,14 @@ def _load_tar(path: Path) -> Animation:
                 if m.isfile() and m.name.lower().endswith(FRAME_SUFFIXES) and not any(
                     part.startswith(".") for part in parts
                 ):
-                    blobs[m.name] = tf.extractfile(m).read()
+                    if total + m.size > budget:
+                        raise FormatError(f"{path}: the frames expand to more than {budget} bytes ("
+                                          f"{ARCHIVE_RATIO} times the archive's size, at least "
+                                          f"{ARCHIVE_FLOOR >> 20} MiB; {m.name} holds {m.size}): a "
+                                          "compression bomb, or unpack it and give the folder")
+                    data = tf.extractfile(m).read(m.size)  # the header's size, never more
+                    total += len(data)
+                    blobs[m.name] = data
         except (tarfile.TarError, OSError, EOFError, zlib.error) as exc:
             raise FormatError(f"{path}: corrupt archive ({exc})") from None
     if not blobs:

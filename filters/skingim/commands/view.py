@@ -3,7 +3,10 @@
 The player (the repository's `player/` folder: static HTML and ES modules with its two vendored
 libraries) decodes the file in the browser and runs Algorithm 1 in a WebGL2 vertex shader. The
 server answers GET and HEAD, with single-range `Range: bytes=a-b` requests (206) for the file, so
-a player can fetch parts of it; it binds to 127.0.0.1 only.
+a player can fetch parts of it; it binds to 127.0.0.1 only and answers only requests whose Host is
+127.0.0.1 or localhost with its port (400 otherwise: a web page that rebinds its own DNS name to
+127.0.0.1 cannot read the file). Every request gets a status (400 for a bad path or Host, 404, 416
+for a range it does not serve); nothing but the player's folder and the one file is served.
 
 Where the player's files are found: `$SKINGIM_PLAYER_DIR` if set, else `skingim/player_static`
 inside the installed package (where a wheel build would put a copy), else the `player/` folder of
@@ -28,6 +31,10 @@ _TYPES = {".js": "text/javascript", ".mjs": "text/javascript", ".wasm": "applica
           ".html": "text/html; charset=utf-8", ".css": "text/css", ".sgim": "application/octet-stream",
           ".json": "application/json", ".png": "image/png"}
 _RANGE = re.compile(r"^bytes=(\d*)-(\d*)$")
+
+
+class _BadRequest(Exception):
+    """A request the server answers with 400."""
 
 
 def player_dir() -> Path:
@@ -63,16 +70,39 @@ def make_handler(static: Path, media: Path, rate: float | None = None):
             if path == media_url or urllib.parse.unquote(path) == MEDIA_PREFIX + media.name:
                 return media
             rel = urllib.parse.unquote(path).lstrip("/") or "index.html"
+            if "\0" in rel:
+                raise _BadRequest("bad path")
             p = (static / rel).resolve()
             if static not in p.parents and p != static:
                 return None
             return p if p.is_file() else None
 
+        def _host_ok(self) -> bool:
+            """Only the names of this machine's loopback with the served port: a page of another
+            site that rebinds its DNS name to 127.0.0.1 sends its own name and is refused."""
+            port = self.server.server_address[1]
+            host = (self.headers.get("Host") or "").strip().lower()
+            return host in {f"127.0.0.1:{port}", f"localhost:{port}"}
+
         def do_HEAD(self):
-            self._serve(body=False)
+            self._answer(body=False)
 
         def do_GET(self):
-            self._serve(body=True)
+            self._answer(body=True)
+
+        def _answer(self, body: bool):
+            """Every request gets a status: 400 (bad Host or path), 404, 416, else the file."""
+            if not self._host_ok():
+                self.send_error(400, "unknown Host (view serves only 127.0.0.1 and localhost)")
+                return
+            try:
+                self._serve(body)
+            except (_BadRequest, ValueError) as exc:  # ValueError: a path urllib cannot split
+                self.send_error(400, str(exc) if isinstance(exc, _BadRequest) else "bad request")
+            except (BrokenPipeError, ConnectionResetError):
+                return
+            except Exception:  # noqa: BLE001 - the handler thread must answer, not print a traceback
+                self.send_error(500, "internal error")
 
         def _serve(self, body: bool):
             p = self._target()
@@ -88,7 +118,7 @@ def make_handler(static: Path, media: Path, rate: float | None = None):
             rng = self.headers.get("Range")
             if rng:
                 m = _RANGE.match(rng.strip())
-                if not m or (not m.group(1) and not m.group(2)):
+                if not m or (not m.group(1) and not m.group(2)) or max(map(len, m.groups())) > 19:
                     self.send_error(416, "unsupported range")
                     return
                 if m.group(1):

@@ -506,10 +506,49 @@ def decode_video(data: bytes | BinaryIO, codec: str, shape: tuple[int, int]) -> 
     H, W = int(shape[0]), int(shape[1])
     if H < 1 or W < 1:
         raise SkingimError(f"decode_video: bad shape {shape}")
+    check_framing(io.BytesIO(data) if isinstance(data, (bytes, bytearray, memoryview)) else data, spec)
     if spec.backend == "opencv":
         yield from _decode_opencv(data, spec, H, W)
     else:
         yield from _decode_pyav(data, spec, H, W)
+
+
+def check_framing(fh, spec: CodecSpec) -> None:
+    """Refuse bytes after the last frame where the muxer's framing says where the stream ends: IVF
+    (a header giving its length, then frames each after a 12-byte header giving its size) and AVI
+    (RIFF chunks giving their sizes). FFmpeg's demuxers stop there and ignore what follows. The raw
+    elementary streams (m4v, hevc) and NUT mark no end: a tail there is refused by the decoder or
+    decodes as stream data. `fh` is a seekable binary file, left at its start."""
+    if spec.muxer not in ("ivf", "avi"):
+        return
+    total = fh.seek(0, io.SEEK_END)
+    what = f"{spec.name} video stream"
+
+    def at(pos: int, n: int) -> bytes:
+        fh.seek(pos)
+        b = fh.read(n)
+        if len(b) != n:
+            raise FormatError(f"{what} is truncated at byte {pos}")
+        return b
+
+    if spec.muxer == "ivf":
+        head = at(0, 32)
+        if head[:4] != b"DKIF":
+            raise FormatError(f"{what}: not an IVF stream")
+        pos = int.from_bytes(head[6:8], "little")
+        while pos < total:
+            pos += 12 + int.from_bytes(at(pos, 12)[:4], "little")
+    else:
+        pos = 0
+        while pos < total:
+            chunk = at(pos, 12)
+            if chunk[:4] != b"RIFF" or chunk[8:12] != (b"AVIX" if pos else b"AVI "):  # OpenDML: AVIX
+                raise FormatError(f"{what}: {total - pos} bytes after the AVI data")
+            size = int.from_bytes(chunk[4:8], "little")
+            pos += 8 + size + (size & 1)
+    if pos != total:
+        raise FormatError(f"{what}: its frames end at byte {pos}, the member holds {total}")
+    fh.seek(0)
 
 
 def _decode_pyav(data, spec: CodecSpec, H: int, W: int) -> Iterator[np.ndarray]:

@@ -47,10 +47,12 @@ def _draco_encode(F: np.ndarray, n: int) -> bytes:
 
 def _draco_decode(data: bytes, n: int, m: int):
     """-> (faces in input numbering, order (n,): Draco vertex j is input vertex order[j])."""
-    import DracoPy
+    from skingim.codec.rest_mesh import draco_decode_whole
 
     try:
-        mesh = DracoPy.decode(data)
+        mesh = draco_decode_whole(data, "faces member")
+    except FormatError:
+        raise
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
         raise FormatError(f"faces member is corrupt: {exc}") from None
     P = np.asarray(mesh.points, dtype=np.float64).reshape(-1, 3)

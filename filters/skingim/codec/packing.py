@@ -50,6 +50,8 @@ def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:
         raise FormatError(f"{what} is corrupt: {exc}") from None
     if not dec.eof:
         raise FormatError(f"{what} is corrupt: compressed data ended before the end-of-stream marker")
+    if dec.unused_data:  # a second stream or garbage: refused, as `limits.bounded_decompress` does
+        raise FormatError(f"{what} is corrupt: {len(dec.unused_data)} bytes after the compressed data")
     return raw
 
 

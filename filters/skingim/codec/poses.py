@@ -79,6 +79,9 @@ def _decompress(method: str, data: bytes, size: int) -> bytes:
         raise FormatError(f"pose stream is corrupt: {exc}") from None
     if not dec.eof:
         raise FormatError("pose stream is corrupt: compressed data ended early")
+    tail = dec.unused_data or dec.unconsumed_tail
+    if tail:
+        raise FormatError(f"pose stream is corrupt: {len(tail)} bytes after the compressed data")
     return raw
 
 

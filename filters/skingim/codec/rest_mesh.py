@@ -147,19 +147,35 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size,
 
 def _draco_arrays(data: bytes, what: str, index: bool = False):
     """Draco decode -> (points (p,3) float32, faces (f,3) int64, index attribute or None)."""
-    import DracoPy
-
     try:
-        mesh = DracoPy.decode(bytes(data))
+        mesh = draco_decode_whole(data, what)
         P = np.asarray(mesh.points, dtype=np.float32).reshape(-1, 3)
         Fd = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
         idx = None
         if index:
             att = mesh.get_attribute_by_unique_id(INDEX_ATTRIBUTE)
             idx = None if att is None else np.asarray(att["data"]).reshape(-1).astype(np.int64)
+    except FormatError:
+        raise
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
         raise FormatError(f"{what} is corrupt: {exc}") from None
     return P, Fd, idx
+
+
+def draco_decode_whole(data: bytes, what: str):
+    """DracoPy.decode of `data` that refuses bytes after the Draco mesh. Draco's decoder stops at
+    the end of its mesh and ignores what follows; a mesh whose last byte can be cut off and still
+    decodes had bytes after it (every byte of a Draco mesh is read: the tests cut the last byte of
+    the meshes of every shared dataset and the synthetic ones, and each was refused)."""
+    import DracoPy
+
+    data = bytes(data)
+    mesh = DracoPy.decode(data)
+    try:
+        DracoPy.decode(data[:-1])
+    except Exception:  # noqa: BLE001 - the expected case: the mesh needs its last byte
+        return mesh
+    raise FormatError(f"{what} is corrupt: bytes after the Draco mesh")
 
 
 def decode_rest_mesh(data: bytes, n: int, m: int,

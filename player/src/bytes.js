@@ -27,8 +27,51 @@ let xzModule = null;
 /** Time spent in xz decompression and bytes in/out, for the page's measurements. */
 export const xzStats = { ms: 0, calls: 0, bytesIn: 0, bytesOut: 0 };
 
-/** Decompress one .xz stream (Uint8Array) -> Uint8Array; a corrupt stream is a FormatError. */
+/**
+ * Bytes of the last .xz stream in `data` as its footer and index tell them (12-byte header, the
+ * blocks padded to 4 bytes, the index, 12-byte footer), or -1 when `data` does not end in an xz
+ * footer. A single stream spans the whole of `data`; a second stream, padding or garbage after it
+ * does not (the decompressor would expand every concatenated stream).
+ */
+export function xzStreamSize(data) {
+  const n = data.length;
+  if (n < 24 || data[n - 2] !== 0x59 || data[n - 1] !== 0x5a) return -1;
+  const index = 4 * (view(data).getUint32(n - 8, true) + 1);
+  const start = n - 12 - index;
+  if (start < 12 || data[start] !== 0) return -1;
+  let p = start + 1;
+  const end = n - 12 - 4; // the index's CRC-32
+  const varint = () => {
+    let v = 0, mul = 1, b;
+    do {
+      if (p >= end || mul > 2 ** 56) throw new FormatError('bad xz index');
+      b = data[p++];
+      v += (b & 0x7f) * mul;
+      mul *= 128;
+    } while (b & 0x80);
+    return v;
+  };
+  let blocks = 0;
+  try {
+    const count = varint();
+    for (let i = 0; i < count; i++) {
+      blocks += 4 * Math.ceil(varint() / 4);
+      varint(); // uncompressed size
+    }
+  } catch {
+    return -1;
+  }
+  return 12 + blocks + index + 12;
+}
+
+/** Decompress one .xz stream (Uint8Array) -> Uint8Array; a corrupt stream, or bytes after it (a
+ * second stream included), is a FormatError. */
 export async function unxz(data, what) {
+  const size = xzStreamSize(data);
+  if (size !== data.length) {
+    throw new FormatError(size < 0 ? `${what} is corrupt: it does not end in an xz stream footer (bytes after the compressed data, or cut off)`
+      : `${what} is corrupt: ${data.length - size} bytes besides its xz stream (concatenated streams are refused)`);
+  }
   if (!xzModule) {
     await loadScript('vendor/xz-decompress.min.js');
     xzModule = globalThis['xz-decompress'];

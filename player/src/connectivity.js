@@ -48,6 +48,7 @@ export async function decodeDracoMesh(data, what, check, generic = false) {
     buf.Init(new Int8Array(data.buffer, data.byteOffset, data.byteLength), data.byteLength);
     const st = dec.DecodeBufferToMesh(buf, mesh);
     if (!st.ok() || mesh.ptr === 0) throw new FormatError(`${what} is corrupt: ${st.error_msg()}`);
+    if (dracoHasTail(D, data)) throw new FormatError(`${what} is corrupt: bytes after the Draco mesh`);
     const np = mesh.num_points(), nf = mesh.num_faces();
     check(np, nf);
     const pid = dec.GetAttributeId(mesh, D.POSITION);
@@ -71,6 +72,23 @@ export async function decodeDracoMesh(data, what, check, generic = false) {
     return { P, Fd, G };
   } finally {
     for (const p of malloc) D._free(p);
+    D.destroy(mesh);
+    D.destroy(buf);
+    D.destroy(dec);
+  }
+}
+
+/** Draco stops at the end of its mesh and ignores what follows: a mesh that still decodes without
+ * its last byte had bytes after it (skingim/codec/rest_mesh.py draco_decode_whole). */
+function dracoHasTail(D, data) {
+  if (data.byteLength < 2) return false;
+  const dec = new D.Decoder();
+  const buf = new D.DecoderBuffer();
+  const mesh = new D.Mesh();
+  try {
+    buf.Init(new Int8Array(data.buffer, data.byteOffset, data.byteLength - 1), data.byteLength - 1);
+    return dec.DecodeBufferToMesh(buf, mesh).ok();
+  } finally {
     D.destroy(mesh);
     D.destroy(buf);
     D.destroy(dec);

@@ -12,12 +12,21 @@ import { FormatError } from './errors.js';
 async function decompress(method, data) {
   if (method === 'lzma') return unxz(data, 'pose stream');
   if (method === 'zlib') {
-    try {
-      const s = new Response(data).body.pipeThrough(new DecompressionStream('deflate'));
+    const inflate = async (bytes) => {
+      const s = new Response(bytes).body.pipeThrough(new DecompressionStream('deflate'));
       return new Uint8Array(await new Response(s).arrayBuffer());
+    };
+    let out;
+    try {
+      out = await inflate(data);
     } catch (exc) {
       throw new FormatError(`pose stream is corrupt: ${exc.message}`);
     }
+    // bytes after the zlib stream: not every browser refuses them, but then the stream is whole
+    // without its last byte (a zlib stream needs its last byte, the Adler-32's)
+    const whole = data.length > 1 && await inflate(data.subarray(0, data.length - 1)).then(() => true, () => false);
+    if (whole) throw new FormatError('pose stream is corrupt: bytes after the compressed data');
+    return out;
   }
   throw new FormatError(`unknown pose compression ${method}`);
 }

@@ -448,3 +448,42 @@ def encoded_small(tmp_path):
     with ContainerWriter(path, {"members": ["a"]}) as w:
         w.add("a", bytes(range(256)) * 4)
     return path
+
+
+def _draco_inner_tail(data: bytes) -> bytes:
+    """A "draco-order" mesh member whose Draco part holds 4 bytes after the Draco mesh."""
+    size = int.from_bytes(data[:4], "little")
+    return (size + 4).to_bytes(4, "little") + data[4:4 + size] + b"\0" * 4 + data[4 + size:]
+
+
+@needs_browser
+@pytest.mark.parametrize("case,member,tail,expect", [
+    ("horse_original", "mesh", "inner", "bytes after the Draco mesh"),
+    ("horse_original", "mesh", "append", "corrupt"),
+    ("horse_original", "weights", "twice", "concatenated streams are refused"),
+    ("horse_original", "s0/poses", "append", "corrupt"),
+    ("horse_original_gim", "faces", "append", "corrupt"),
+])
+def test_member_with_a_tail_shows_a_message(browser, encoded, tmp_path, case, member, tail, expect):
+    """Bytes after a member's compressed stream (valid checksums and digests): the player refuses
+    the file with a message naming it, as the Python decoder does."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from skingim.decoder import Decoder
+    from skingim.errors import FormatError
+    from test_trailing_bytes import rewrite
+
+    fn = {"inner": _draco_inner_tail, "append": lambda d: d + b"junk", "twice": lambda d: d + d}[tail]
+    bad = tmp_path / f"tail_{member.replace('/', '_')}.sgim"
+    rewrite(encoded[case], bad, member, fn)
+    api = _open(browser, bad)
+    try:
+        assert api["state"] == "error"
+        assert expect in api["message"] and bad.name in api["message"], api
+        with pytest.raises(FormatError, match="corrupt"):  # the Python decoder refuses it alike
+            with Decoder(bad) as d:
+                for _ in d.frames():
+                    pass
+    finally:
+        _close(browser)

@@ -54,10 +54,8 @@ def test_sigkill_during_decode_into_existing_folder(long_sgim, tmp_path, capsys)
     assert main(["decode", str(long_sgim), "-o", str(frames), "--frames", "0:10"]) == 0
     before = sorted(p.name for p in frames.iterdir())
     assert len(before) == 10
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT / "filters"),
-                                                       os.environ.get("PYTHONPATH", "")]))
     cmd = [sys.executable, "-m", "skingim.cli", "decode", str(long_sgim), "-o", str(frames)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     tmp = []
     t_end = time.monotonic() + 60
     while time.monotonic() < t_end and proc.poll() is None:

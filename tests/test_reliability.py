@@ -155,9 +155,9 @@ def test_archive_bomb_is_refused_with_bounded_memory(tmp_path, capsys):
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
+    assert peak < 32 << 20, peak
     line = _one_line(capsys)
     assert str(bomb) in line and "expand to more than" in line and "frame_0000.obj holds 104857600" in line
-    assert peak < 32 << 20, peak
     # frames that add up past the bound are refused alike: many members, each small
     many = tmp_path / "many.tar.gz"
     with tarfile.open(many, "w:gz", compresslevel=1) as tf:

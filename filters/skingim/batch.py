@@ -410,7 +410,9 @@ class _Worker:
 
     def __init__(self, ctx, settings):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_loop, args=(child, settings), daemon=True)
+        # not a daemon: an encoder may start processes of its own; a worker whose batch died ends
+        # at its pipe's EOF
+        self.proc = ctx.Process(target=_worker_loop, args=(child, settings))
         self.proc.start()
         child.close()
         self.job: tuple[int, Job] | None = None
@@ -456,7 +458,11 @@ class _Worker:
 
 
 def _worker_loop(conn, settings) -> None:
-    """A pool process: encode the (i, job) pairs it is sent until it gets None."""
+    """A pool process: encode the (i, job) pairs it is sent until it gets None (or EOF). Ctrl-C is
+    the batch's to handle: it stops the workers."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
             msg = conn.recv()

@@ -383,6 +383,8 @@ def _run_pool(items, settings, workers, scheduler):
                     if not w.give(i, job):  # the idle process died: the job goes to a new one
                         queue.appendleft((i, job))
             busy = [w for w in pool if w.job]
+            if not busy:
+                continue  # every idle process had died: new ones next round
             wait([w.conn for w in busy] + [w.proc.sentinel for w in busy])
             for w in busy:
                 i, job = w.job
@@ -394,8 +396,11 @@ def _run_pool(items, settings, workers, scheduler):
                     continue  # still encoding
                 attempts[i] = attempts.get(i, 0) + 1
                 w.job = None
-                if attempts[i] < 2:
-                    queue.appendleft((i, job))  # once more, in a fresh process
+                if attempts[i] < 2:  # once more, in a process started for it
+                    fresh = _Worker(ctx, settings)
+                    pool.append(fresh)
+                    if not fresh.give(i, job):
+                        queue.appendleft((i, job))
                 else:
                     yield i, {"input": job.input, "output": job.output, "status": "failed",
                               "error": f"{w.cause()} while encoding it, also on its retry in a fresh "

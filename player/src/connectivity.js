@@ -79,7 +79,7 @@ export async function decodeDracoMesh(data, what, check, generic = false) {
 }
 
 /** Draco stops at the end of its mesh and ignores what follows: a mesh that still decodes without
- * its last byte had bytes after it (skingim/codec/rest_mesh.py draco_decode_whole). */
+ * its last byte had bytes after it (skingim/codec/faces.py draco_decode_whole). */
 function dracoHasTail(D, data) {
   if (data.byteLength < 2) return false;
   const dec = new D.Decoder();

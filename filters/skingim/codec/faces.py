@@ -45,10 +45,24 @@ def _draco_encode(F: np.ndarray, n: int) -> bytes:
                                 quantization_origin=[0.0, 0.0, 0.0]))
 
 
+def draco_decode_whole(data: bytes, what: str):
+    """DracoPy.decode of `data` that refuses bytes after the Draco mesh. Draco's decoder stops at
+    the end of its mesh and ignores what follows; a mesh whose last byte can be cut off and still
+    decodes had bytes after it (every byte of a Draco mesh is read: the tests cut the last byte of
+    the meshes of every shared dataset and the synthetic ones, and each was refused)."""
+    import DracoPy
+
+    data = bytes(data)
+    mesh = DracoPy.decode(data)
+    try:
+        DracoPy.decode(data[:-1])
+    except Exception:  # noqa: BLE001 - the expected case: the mesh needs its last byte
+        return mesh
+    raise FormatError(f"{what} is corrupt: bytes after the Draco mesh")
+
+
 def _draco_decode(data: bytes, n: int, m: int):
     """-> (faces in input numbering, order (n,): Draco vertex j is input vertex order[j])."""
-    from skingim.codec.rest_mesh import draco_decode_whole
-
     try:
         mesh = draco_decode_whole(data, "faces member")
     except FormatError:

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skingim.codec.faces import canonical_faces
+from skingim.codec.faces import canonical_faces, draco_decode_whole
 from skingim.codec.packing import pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
@@ -160,22 +160,6 @@ def _draco_arrays(data: bytes, what: str, index: bool = False):
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
         raise FormatError(f"{what} is corrupt: {exc}") from None
     return P, Fd, idx
-
-
-def draco_decode_whole(data: bytes, what: str):
-    """DracoPy.decode of `data` that refuses bytes after the Draco mesh. Draco's decoder stops at
-    the end of its mesh and ignores what follows; a mesh whose last byte can be cut off and still
-    decodes had bytes after it (every byte of a Draco mesh is read: the tests cut the last byte of
-    the meshes of every shared dataset and the synthetic ones, and each was refused)."""
-    import DracoPy
-
-    data = bytes(data)
-    mesh = DracoPy.decode(data)
-    try:
-        DracoPy.decode(data[:-1])
-    except Exception:  # noqa: BLE001 - the expected case: the mesh needs its last byte
-        return mesh
-    raise FormatError(f"{what} is corrupt: bytes after the Draco mesh")
 
 
 def decode_rest_mesh(data: bytes, n: int, m: int,

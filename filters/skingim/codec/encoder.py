@@ -19,12 +19,14 @@ and rest pose.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import json
 import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from skingim.animation import Animation
 from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Video, segment_member
@@ -46,6 +48,25 @@ __all__ = ["COMMON_POSE_KEYS", "STREAM_FIRST_FRAMES", "encode_animation", "encod
 STREAM_FIRST_FRAMES = 100  # encode_stream: frames the rest package and the decomposition are fitted on
 
 
+def one_thread(fn):
+    """Run `fn` with BLAS and OpenMP pools limited to one thread.
+
+    A multi-threaded BLAS splits some reductions (gemv, dot, the LAPACK factorizations built on
+    them) by its thread count, so the decomposition's weights and poses, and with them the file,
+    changed with the thread count (a 162-vertex sphere: 6,314 bytes on one thread, 6,328 on two) and
+    with the runner (Dask workers start with one BLAS thread). On one thread the bytes are the same
+    under any thread setting; on 2 cores it was also faster (horse_gallop 39 s against 70 s).
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@one_thread
 def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None = None, progress=None, *,
                      decompose_params=None, **options) -> dict:
     """Encode an animation into a `.sgim` file.
@@ -91,6 +112,7 @@ def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: Res
     return train_basis(anim.P, bounds, s, box, sk, rest, anim.rest_pose, k_total, report)
 
 
+@one_thread
 def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = None, progress=None, *,
                   fps: float = 30.0, first_frames: int = STREAM_FIRST_FRAMES, rest=None, name: str = "",
                   decompose_params=None, **options) -> dict:
@@ -194,13 +216,14 @@ def _finish(out_path: Path, anim: Animation, s: EncodeSettings, box, sk: Skeleto
         st.close()
     with ContainerReader(out_path) as r:
         summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, st.frames,
-                               manifest.video.fps)
+                               manifest.video.fps, r.sizes())
     gi = rest.gi
     summary.update({
         "width": 0 if gi is None else gi.width, "height": 0 if gi is None else gi.height,
         "bones": sk.skel.n_bones, "codec": s.codec if gi is not None else None,
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
-        "rest_domain": rest.domain, "texels": 0 if rest.lin is None else len(rest.lin),
+        "rest_domain": rest.domain, "rest_domain_reason": rest.reason,
+        "texels": 0 if rest.lin is None else len(rest.lin),
         "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
         "frames_per_second_encode": st.frames / max(st.seconds, 1e-9),
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
@@ -276,11 +299,13 @@ def _skeleton(skel, source: str) -> Skeleton:
                     [int(x) for x in (skel.parents if skel.parents is not None else np.full(b, -1))], source)
 
 
-def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dict:
+def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float, sizes: dict | None = None) -> dict:
     """Rate figures of a container: bytes of the rest package (header and manifest included) and
-    of the stream, bpvf over the input vertex count, ratios against one binary PLY frame."""
+    of the stream, bpvf over the input vertex count, ratios against one binary PLY frame; with the
+    member `sizes`, the bytes of the images (members ``image_<i>``, the input's own files) apart."""
     stream = int(section_sizes["stream"])
     total = int(section_sizes["total"])
+    images = sum(int(v) for name, v in (sizes or {}).items() if name.startswith("image_"))
     rest = total - stream
     per_frame = stream / k
     ply = ply_frame_bytes(n, m)
@@ -291,4 +316,5 @@ def rate_summary(section_sizes: dict, n: int, m: int, k: int, fps: float) -> dic
         "bpvf_total": bpvf(total, n, k), "bpvf_stream": bpvf(stream, n, k),
         "ratio_rest_vs_ply": ply / rest, "ratio_stream_vs_ply": ply / per_frame,
         "stream_kBps": stream_kBps(per_frame, fps),
+        "bytes_images": images, "bpvf_total_without_images": bpvf(total - images, n, k),
     }

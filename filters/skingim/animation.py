@@ -81,6 +81,8 @@ class Animation:
     rest : (n,3) float64 rest pose when the source has one distinct from frame 0, else None
     surface : Surface (UVs, normals, colours, materials) when the source has them, else None
     meta : what a scene reader found (format, meshes, time samples, blend shapes), for `skingim info`
+    source : the path `skingim.io.load_animation` read it from ("" when built in memory); the
+        encoder's input errors name it
     """
 
     P: np.ndarray
@@ -92,6 +94,7 @@ class Animation:
     warnings: list[str] = field(default_factory=list)
     surface: Surface | None = None
     meta: dict = field(default_factory=dict)
+    source: str = ""
 
     @property
     def n_frames(self) -> int:

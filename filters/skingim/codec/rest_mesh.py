@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skingim.codec.faces import canonical_faces
+from skingim.codec.faces import canonical_faces, draco_decode_whole
 from skingim.codec.packing import pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
@@ -172,10 +172,8 @@ def encode_rest_mesh(V: np.ndarray, F: np.ndarray, bits: int, lo, size, layout: 
 def _draco_arrays(data: bytes, what: str, index: bool = False):
     """Draco decode -> (points (p,3) float32, faces (f,3) int64, index attribute or None,
     {"uv", "normals", "colors"} per Draco vertex where the mesh has them)."""
-    import DracoPy
-
     try:
-        mesh = DracoPy.decode(bytes(data))
+        mesh = draco_decode_whole(data, what)
         P = np.asarray(mesh.points, dtype=np.float32).reshape(-1, 3)
         Fd = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
         idx = None
@@ -189,6 +187,8 @@ def _draco_arrays(data: bytes, what: str, index: bool = False):
                 extra[key] = np.asarray(a).reshape(len(P), -1)[:, :c]
         if "colors" in extra:
             extra["colors"] = extra["colors"].astype(np.float64) / 255.0
+    except FormatError:
+        raise
     except Exception as exc:  # noqa: BLE001 - DracoPy raises its own types for bad input
         raise FormatError(f"{what} is corrupt: {exc}") from None
     return P, Fd, idx, extra

@@ -23,6 +23,7 @@ setup: system-deps
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[dev]'
 	$(VPY) -m pip install --quiet --no-deps $(BPY)
+	@echo "make setup: done. The MeshLab plugin (for MeshLab and the pymeshlab filters ms.apply_skingim_*) is built apart: run 'make plugin' (make test does)"
 
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:

@@ -8,9 +8,11 @@ double-scalar flavour, as pymeshlab is built with double) with
     ms = pymeshlab.MeshSet()
     ms.generate_skingim_geometry_image(width=128)
 
-`autoload()` (run by ``import skingim``) does the same without ever raising or warning: when the
-plugin is not built it does nothing, and it defers the work until pymeshlab is imported, so that
-``import skingim`` stays fast for code that never touches pymeshlab.
+`autoload()` (run by ``import skingim``) does the same without ever raising or warning, and defers
+the work until pymeshlab is imported, so that ``import skingim`` stays fast for code that never
+touches pymeshlab. When the plugin is not built (or pymeshlab cannot load it), looking a skingim
+filter up on a MeshSet (``ms.apply_skingim_encode``) raises an AttributeError whose one line says
+so and what to run (`missing_filter_message`), instead of pymeshlab's bare "has no attribute".
 
 The plugin is looked up at ``$SKINGIM_PLUGIN`` if set, else at plugins/build/libfilter_skingim_double.so
 of the source tree this package lives in. (``libfilter_skingim_float.so`` is for the stock, float
@@ -25,7 +27,8 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["BUILD_HINT", "autoload", "is_loaded", "last_error", "load", "plugin_path"]
+__all__ = ["BUILD_HINT", "autoload", "is_loaded", "last_error", "load", "missing_filter_message",
+           "plugin_path"]
 
 PLUGIN_NAME = "libfilter_skingim_double.so"
 BUILD_HINT = (
@@ -94,6 +97,34 @@ def load(path: str | os.PathLike | None = None) -> list[str]:
     return list(_loaded)
 
 
+def missing_filter_message(name: str) -> str:
+    """The one line of the AttributeError for a skingim filter `name` looked up on a MeshSet while
+    the plugin is not loaded."""
+    p = plugin_path()
+    if not p.is_file():
+        return (f"MeshSet has no {name}: skingim: the MeshLab plugin is not built: run `make plugin` in "
+                f"the skingim source tree (looked for {p}; or set SKINGIM_PLUGIN to a built {PLUGIN_NAME})")
+    return f"MeshSet has no {name}: skingim: the MeshLab plugin did not load: {last_error}"
+
+
+def _hint_missing_filters(pymeshlab) -> None:
+    """Make a skingim filter looked up on MeshSet raise an AttributeError with the build hint."""
+    cls = pymeshlab.MeshSet
+    if getattr(cls, "_skingim_hint", False):
+        return
+    previous = cls.__dict__.get("__getattr__")
+
+    def __getattr__(self, name):
+        if "skingim" in name and not is_loaded():
+            raise AttributeError(missing_filter_message(name))
+        if previous is not None:
+            return previous(self, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    cls.__getattr__ = __getattr__
+    cls._skingim_hint = True
+
+
 def _autoload_now() -> None:
     global last_error
     try:
@@ -101,6 +132,10 @@ def _autoload_now() -> None:
         last_error = None
     except ImportError as exc:
         last_error = str(exc)
+        try:
+            _hint_missing_filters(sys.modules["pymeshlab"])
+        except Exception:  # noqa: BLE001 - the hint must never break pymeshlab itself
+            pass
 
 
 class _LoadAfter(importlib.abc.Loader):
@@ -131,17 +166,18 @@ class _PymeshlabHook(importlib.abc.MetaPathFinder):
 
 
 def autoload() -> bool:
-    """Load the plugin if it is built, silently; defer until pymeshlab is imported.
+    """Load the plugin if it is built, silently; defer until pymeshlab is imported. Without the
+    plugin, the skingim filters' names on MeshSet raise an AttributeError with the build hint.
 
     Returns True when the plugin is built (loaded now, or when pymeshlab gets imported), False when
     it is not (`load` then raises ImportError with the build hint).
     """
     global last_error
-    if not plugin_path().is_file():
+    built = plugin_path().is_file()
+    if not built:
         last_error = f"{BUILD_HINT} (looked for {plugin_path()})"
-        return False
     if "pymeshlab" in sys.modules:
         _autoload_now()
     elif not any(isinstance(f, _PymeshlabHook) for f in sys.meta_path):
         sys.meta_path.insert(0, _PymeshlabHook())
-    return True
+    return built

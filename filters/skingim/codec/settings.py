@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,8 @@ from skingim.errors import SkingimError
 from skingim.video import CODECS, DEFAULT_CODEC
 
 __all__ = ["EncodeSettings", "Option", "auto_width", "options", "cli_arguments", "range_text",
-           "DEFAULT_QUALITY", "GIM_POSITION_BITS", "GIM_POSE_BITS", "vertex_bits",
+           "settings_from_args", "SECTIONS", "DEFAULT_QUALITY", "MIN_TARGET_ERROR", "GIM_POSITION_BITS",
+           "GIM_POSE_BITS", "vertex_bits",
            "REFERENCE_VERTICES", "REFERENCE_WIDTH", "DECOMPOSE_VERTEX_FRAMES"]
 
 # The automatic width scales with the square root of the vertex count from one reference: the
@@ -47,6 +49,9 @@ DECOMPOSE_VERTEX_FRAMES = 1_200_000
 DEFAULT_QUALITY = {"svtav1": 55}
 GIM_POSITION_BITS = 12  # rest positions in the geometry image (the DT and corrections absorb the rest)
 GIM_POSE_BITS = 12  # poses with the geometry image
+# the smallest target error (percent of the diagonal): 1e-5 of the diagonal, far above float64 rounding
+# and the float32 of the decoded frames (6e-8), so the corrections can always meet it
+MIN_TARGET_ERROR = 0.001
 
 
 def auto_width(n_vertices: int, connectivity: str = "gim") -> int:
@@ -89,6 +94,8 @@ class Option:
     off : the CLI / filter value that stands for None (optional numbers only)
     group : options of one group exclude each other on the command line
     advanced : shown in the filter dialog's advanced section
+    cli_off : the command line takes the off value too (False: leave the option out instead; the
+        MeshLab filter, which cannot leave a parameter out, still takes it)
     """
 
     label: str
@@ -100,12 +107,21 @@ class Option:
     off: float | None = None
     group: str = ""
     advanced: bool = False
+    cli_off: bool = True
 
     def resolved_choices(self) -> tuple[str, ...]:
         return tuple(self.choices() if callable(self.choices) else self.choices)
 
     def range_text(self) -> str:
         return range_text(self.lo, self.hi)
+
+    def off_text(self) -> str:
+        """What the off value stands for, as the help says it ("0: automatic from the vertex
+        count"), or "" for an option without one."""
+        if self.off is None:
+            return ""
+        m = re.search(rf"(?:^|[;(] ?){re.escape(f'{self.off:g}')}: ([^;()]+)", self.help)
+        return f"{self.off:g}: {m.group(1).strip()}" if m else f"{self.off:g}: off"
 
 
 def _opt(default, label: str, help: str, kind: str, lo=None, hi=None, **kw):
@@ -122,7 +138,8 @@ class EncodeSettings:
 
     width: int | None = _opt(
         None, "Geometry image width",
-        "geometry image width W in texels; 0: automatic from the vertex count (auto_width)",
+        "geometry image width W in texels (rest domain gim or connectivity gim only); 0: automatic "
+        "from the vertex count (auto_width)",
         "int", 32, 1024, off=0)
     bones: int = _opt(48, "Bones", "bones of the skinning decomposition (ignored with a skeleton)",
                       "int", 1, 512, group="skeleton")
@@ -144,9 +161,12 @@ class EncodeSettings:
         "one the target error picks", "int", 0, 63, off=-1, group="quality", advanced=True)
     target_error: float | None = _opt(
         None, "Target error",
-        "largest error of any output vertex (texel with connectivity gim), percent of each frame's "
-        "bbox diagonal: sets the correction threshold and picks the cheapest video quality; 0: off",
-        "percent", 0, 100, off=0, group="quality")
+        "the error bound: largest error of any output vertex (texel with connectivity gim), percent "
+        "of each frame's bbox diagonal, at least 0.001. It replaces the correction threshold "
+        "(max_texel_error) and, with a DT video, also picks the cheapest video quality that keeps "
+        "it; without a DT video (the default rest domain vertices) it is the same as setting "
+        "max_texel_error. Left out (0 in the MeshLab filter): the correction threshold alone",
+        "percent", MIN_TARGET_ERROR, 100, off=0, group="quality", cli_off=False)
     connectivity: str = _opt(
         "original", "Connectivity",
         "original: the input's vertices and faces; gim: the geometry image's own mesh, as in the paper",
@@ -202,8 +222,10 @@ class EncodeSettings:
                                 "int", 8, 16, off=0, advanced=True)
     max_texel_error: float | None = _opt(
         0.3, "Correction threshold",
-        "closed-loop corrections for output vertices (texels with connectivity gim) whose decoded "
-        "error exceeds this, percent of the smallest frame's bbox diagonal; 0: no corrections",
+        "the error bound when no target error is given: closed-loop corrections for output vertices "
+        "(texels with connectivity gim) whose decoded error exceeds this, percent of the smallest "
+        "frame's bbox diagonal (so of each frame's own), at the video quality given by quality; a "
+        "target error replaces it; 0: no corrections (no bound)",
         "percent", 0, 100, off=0)
     pose_bits: int | None = _opt(
         None, "Pose bits",
@@ -266,8 +288,6 @@ class EncodeSettings:
             raise SkingimError(f"codec {self.codec!r}: {what}")
         if self.target_error is not None and self.quality is not None:
             raise SkingimError("give either a quality or a target error, not both")
-        if self.target_error is not None and not self.target_error > 0:
-            raise SkingimError(f"target error must be positive, got {self.target_error}")
         if isinstance(self.skeleton, str | os.PathLike) and not os.path.isfile(self.skeleton):
             raise SkingimError(f"{self.skeleton}: no such skeleton file")
         if self.connectivity == "gim" and self.rest_domain == "vertices":
@@ -343,7 +363,8 @@ def _check(name: str, value, opt: Option) -> None:
     if opt.kind == "int" and int(value) != value:
         raise SkingimError(f"{flag}: {value!r} is not an integer")
     if (opt.lo is not None and value < opt.lo) or (opt.hi is not None and value > opt.hi):
-        raise SkingimError(f"{flag}: {value:g} is out of range {opt.range_text()}")
+        off = f" ({opt.off_text()})" if opt.off is not None and opt.cli_off and value != opt.off else ""
+        raise SkingimError(f"{flag}: {value:g} is out of range {opt.range_text()}{off}")
 
 
 def options() -> list[tuple[str, Any, Option]]:
@@ -351,18 +372,40 @@ def options() -> list[tuple[str, Any, Option]]:
     return [(f.name, f.default, f.metadata["option"]) for f in dataclasses.fields(EncodeSettings)]
 
 
+# The sections of the options in `skingim encode --help` and `skingim batch --help`, in order: the
+# default pipeline's options first, the paper's (geometry image, DT video) after them
+SECTIONS = {
+    "error bound and quality": ("target_error", "max_texel_error", "quality"),
+    "skeleton and skinning": ("bones", "skeleton", "skinning", "decompose_frames", "weight_threshold"),
+    "layout (default: the input's vertices and faces, no video)": (
+        "connectivity", "rest_domain", "segment_seconds"),
+    "geometry image and DT video (the paper's pipeline: --rest-domain gim, --dt on or --connectivity "
+    "gim; not the default)": ("width", "dt", "codec", "centers", "scale_quantile", "dt_scale", "map_bits",
+                              "pin_above"),
+    "advanced (bits, residual basis, normals)": (
+        "basis", "basis_components", "position_bits", "weight_bits", "pose_bits", "uv_bits",
+        "normal_error"),
+}
+
+
 def cli_arguments(parser) -> None:
-    """Add one argument per option to an argparse parser (the options' off values stand for None)."""
+    """Add one argument per option to an argparse parser (the options' off values stand for None),
+    in the argument groups of `SECTIONS`."""
+    section_of = {name: title for title, names in SECTIONS.items() for name in names}
+    sections = {title: parser.add_argument_group(title) for title in SECTIONS}
+    order = [name for names in SECTIONS.values() for name in names]
     groups: dict = {}
-    for name, default, opt in options():
-        target = parser
+    for name, default, opt in sorted(options(), key=lambda o: order.index(o[0])):
+        target = sections[section_of[name]]
         if opt.group:
-            if opt.group not in groups:
-                groups[opt.group] = parser.add_mutually_exclusive_group()
-            target = groups[opt.group]
+            key = (opt.group, section_of[name])
+            if key not in groups:
+                groups[key] = target.add_mutually_exclusive_group()
+            target = groups[key]
         kw: dict = {"default": default, "dest": name}
         shown = "auto" if default is None and opt.off is not None else default
-        help_text = opt.help if default is None and opt.off is None else f"{opt.help} (default {shown})"
+        plain = default is None and (opt.off is None or not opt.cli_off)  # the help says what "left out" is
+        help_text = opt.help if plain else f"{opt.help} (default {shown})"
         if opt.kind == "enum":
             kw["choices"] = opt.resolved_choices()
         elif opt.kind == "int":
@@ -372,3 +415,19 @@ def cli_arguments(parser) -> None:
             if opt.kind == "percent":
                 kw["metavar"] = "PCT"
         target.add_argument("--" + name.replace("_", "-"), help=help_text.replace("%", "%%"), **kw)
+
+
+def settings_from_args(args) -> EncodeSettings:
+    """The settings of a command whose parser `cli_arguments` filled. An option without a
+    command-line off value (`Option.cli_off` False: the target error) is refused below its range
+    rather than taken as off."""
+    values = {name: getattr(args, name) for name, _, _ in options()}
+    for name, _, opt in options():
+        v = values[name]
+        if not opt.cli_off and v is not None and opt.lo is not None and v < opt.lo:
+            unit = " % of each frame's bbox diagonal" if opt.kind == "percent" else ""
+            default = ("the correction threshold --max-texel-error, default "
+                       f"{EncodeSettings().max_texel_error:g} %" if name == "target_error" else "its default")
+            raise SkingimError(f"--{name.replace('_', '-')} {v:g}: the smallest accepted value is {opt.lo:g}"
+                               f"{unit}; leave the option out for {default}")
+    return EncodeSettings.from_options(**values)

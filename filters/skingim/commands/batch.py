@@ -42,14 +42,14 @@ def run(args) -> None:
 
     from skingim.batch import check_summary, plan_batch, run_batch, write_summary
     from skingim.cli import emit
-    from skingim.codec.settings import EncodeSettings, options
+    from skingim.codec.settings import settings_from_args
     from skingim.errors import SkingimError
     from skingim.outputs import install_signal_handlers
     from skingim.progress import TqdmProgress, null_progress
 
     if args.workers is not None and args.workers < 1:
         raise SkingimError(f"--workers must be at least 1, got {args.workers}")
-    settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
+    settings = settings_from_args(args)
     settings.validate()  # before hashing any input: a bad option costs nothing
     if isinstance(settings.skeleton, str):  # workers may run in another folder
         settings = dataclasses.replace(settings, skeleton=os.path.abspath(settings.skeleton))

@@ -6,7 +6,7 @@ import contextlib
 import re
 from pathlib import Path
 
-from skingim.errors import SkingimError
+from skingim.errors import FormatError, SkingimError
 
 
 def parse_frames(spec: str | None, k: int) -> tuple[int, int]:
@@ -132,11 +132,29 @@ def _write_folder(frames, faces, out: Path, fmt: str, n_frames: int, d=None, sta
     return count
 
 
+# suffixes of single-file formats decode does not write: such an output name is a mistake, not a folder
+_NOT_WRITTEN = (".glb", ".gltf", ".usd", ".usda", ".usdc", ".usdz", ".obj", ".ply", ".off", ".stl", ".fbx",
+                ".abc", ".dae", ".pc2", ".mdd", ".md2", ".sgim", ".zip", ".gz", ".tgz", ".tar")
+
+
+def check_output_name(output, fmt: str) -> None:
+    """Refuse an output whose suffix names a file format other than the one `fmt` writes (a folder
+    of PLY / OBJ frames, or one .npz): `-o out.glb` would otherwise become a folder named out.glb."""
+    name = str(output).rstrip("/\\")
+    suffix = Path(name).suffix.lower()
+    if suffix not in _NOT_WRITTEN:
+        return
+    what = "one .npz file" if fmt == "npz" else f"a folder of {fmt.upper()} frames"
+    raise SkingimError(f"{output}: decode writes {what}, not a {suffix} file: for glTF / USD use "
+                       f"`skingim export`; else give a folder name (--format ply / obj) or an .npz file")
+
+
 def run(args) -> dict:
     from skingim.outputs import claim_file, claim_frame_folder, install_signal_handlers
 
     install_signal_handlers()
     fmt = args.format or ("npz" if str(args.output).endswith(".npz") else "ply")
+    check_output_name(args.output, fmt)
     if fmt == "npz":
         out = claim_file(args.output, inputs=[args.input], force=args.force, create=False)
     else:
@@ -154,6 +172,13 @@ def _decode(args, out: Path, fmt: str) -> dict:
 
     with Decoder(args.input) as d:
         start, stop = parse_frames(args.frames, d.n_frames)
+        whole = d.available_frames
+        if stop > whole:  # a file cut off inside its segments: say what it still holds
+            tail = d.reader.tail_error or "cut off"
+            have = (f"only frames 0:{whole} are whole; decode them with --frames "
+                    f"{start if start < whole else 0}:{whole}") if whole else "no frame is whole"
+            raise FormatError(f"{args.input}: frames {start}:{stop} asked, the file holds {d.n_frames} but "
+                              f"{tail}: {have}")
         t0 = time.perf_counter()
         frames = d.frames(start, stop, dt=not args.no_dt)
         if fmt == "npz":  # one (k,n,3) float32 array, written frame by frame

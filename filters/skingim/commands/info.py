@@ -1,4 +1,4 @@
-"""`skingim info PATH`: counts and topology of a mesh animation."""
+"""`skingim info PATH`: counts and topology of a mesh animation, or what a .sgim file holds."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ def register(subparsers) -> None:
         "(components, boundary loops and edges, non-manifold edges, unreferenced vertices) of an "
         "animation (folder or .tar.gz of OBJ/PLY frames, .npz, .glb/.gltf, .md2, .abc, .usd/.usda/.usdc/"
         ".usdz, .fbx, .pc2/.mdd with --mesh, or one mesh file), and what a scene file holds (meshes, "
-        "time samples, skeleton, blend shapes).",
+        "time samples, skeleton, blend shapes). Of a .sgim file: frames, vertices, faces, fps, the "
+        "encoder's settings from its manifest, member and segment sizes, rest domain and surface, "
+        "read from the file alone (no frame is decoded).",
     )
     p.add_argument("path", help="animation file or folder")
     p.add_argument("--fps", type=float, default=None,
@@ -58,8 +60,80 @@ def info(anim) -> dict:
     return out
 
 
+def is_sgim(path) -> bool:
+    """Whether `path` is a .sgim file: its suffix, or the container's magic bytes."""
+    from pathlib import Path
+
+    from skingim.container import MAGIC
+
+    p = Path(path)
+    if p.suffix.lower() == ".sgim":
+        return True
+    try:
+        with open(p, "rb") as fh:
+            return fh.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
+
+
+def sgim_info(path) -> dict:
+    """The `info` summary of a .sgim file, from its header, manifest and container index (nothing
+    is decoded beyond the rest package's checks)."""
+    from skingim.codec.encoder import rate_summary
+    from skingim.commands.decode import naming
+    from skingim.container import ContainerReader
+    from skingim.decoder import Decoder
+    from skingim.limits import preflight
+
+    with naming(path):
+        preflight(path, segments=False)
+        with Decoder(path) as d, ContainerReader(path) as r:
+            m = d.manifest
+            src = m.get("source") or {}
+            stream = m.get("stream") or {}
+            fix = stream.get("dt_fix") or {}
+            poses = stream.get("poses") or {}
+            original = dict(m.get("original") or {})
+            surface = original.pop("surface", None)
+            video = m.get("video") or {}
+            segs = r.segments
+            out = {
+                "name": src.get("name"), "format": f"{m.get('format')} {m.get('format_version')}",
+                "frames": d.n_frames, "vertices": int(d.n_vertices), "faces": int(len(d.faces)),
+                "fps": float(d.fps), "bbox_diagonal": src.get("diag"),
+                "complete": bool(r.complete), "whole_frames": d.available_frames,
+                "rest_domain": d.header.rest_domain, "connectivity": d.connectivity,
+                # the encoder's settings as the manifest records them
+                **{
+                    "skinning": (m.get("skinning") or {}).get("method"),
+                    "bones": (m.get("skeleton") or {}).get("bones"),
+                    "skeleton_source": (m.get("metadata") or {}).get("skeleton_source"),
+                    "dt_video": bool(m.get("dt")), "codec": video.get("codec"),
+                    "correction_threshold": fix.get("threshold"),
+                    "correction_threshold_pct_of_animation_diag":
+                        100.0 * fix["threshold"] / src["diag"] if fix.get("threshold") and src.get("diag")
+                        else None,
+                    "pose_bits": poses.get("bits"),
+                    **{k: v for k, v in original.items() if k.endswith("_bits") or k in ("influences",)},
+                    "segment_frames": (m.get("segments") or {}).get("frames"),
+                },
+                "surface": surface,
+                "members": {name: int(size) for name, size in r.sizes().items()},
+                "segments": len(segs), "segment_members": list((m.get("segments") or {}).get("members", [])),
+                "segment_bytes": [int(sg.size) for sg in segs],
+                **{k: v for k, v in rate_summary(r.section_sizes(), int(d.n_vertices), int(len(d.faces)),
+                                                 d.n_frames, d.fps, r.sizes()).items()
+                   if k in ("bytes_rest", "bytes_stream", "bytes_total", "bpvf_total", "bpvf_stream")},
+            }
+            if not r.complete:
+                out["tail_error"] = r.tail_error
+    return out
+
+
 def run(args) -> dict:
     from skingim.commands.inputs import input_options
     from skingim.io import load_animation
 
+    if is_sgim(args.path):
+        return {"path": str(args.path), **sgim_info(args.path)}
     return info(load_animation(args.path, **input_options(args)))

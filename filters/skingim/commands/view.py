@@ -142,6 +142,12 @@ def serve(path, port: int = 0, host: str = "127.0.0.1", rate: float | None = Non
     media = Path(path)
     if not media.is_file():
         raise SkingimError(f"{path}: no such file")
+    from skingim.container import MAGIC
+
+    with open(media, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:  # the player only plays .sgim: say so now, not in the browser
+            raise SkingimError(f"{path}: not a .sgim file (the player plays only .sgim; make one with "
+                               f"`skingim encode {path} -o OUT.sgim`)")
     if rate is not None and not rate > 0:
         raise SkingimError(f"--throttle must be positive, got {rate}")
     handler, media_url = make_handler(player_dir(), media.resolve(), rate)

@@ -188,14 +188,15 @@ def test_out_of_range_width_names_zero_automatic(capsys, tmp_path):
     assert main(["encode", str(tmp_path / "a.npz"), "-o", str(tmp_path / "a.sgim"), "--width", "-5"]) == 2
     line = _one_error_line(capsys, "encode")
     assert line.endswith("width: -5 is out of range [32, 1024] (0: automatic from the vertex count)")
-    with pytest.raises(SkingimError, match=r"quality: 99 is out of range \[0, 63\] \(-1: the codec's default\)"):
+    with pytest.raises(SkingimError, match=r"quality: 99 is out of range \[0, 63\] \(-1: the codec's def"):
         EncodeSettings(quality=99).validate()
 
 
 # -------------------------------------------------------------------------------------------------
 # 5. decode, info, view
 @pytest.mark.parametrize("name, extra", [("out.glb", []), ("out.usdz", []), ("out.ply", []),
-                                         ("frames.obj", ["--format", "obj"]), ("x.gltf", ["--format", "npz"])])
+                                         ("frames.obj", ["--format", "obj"]),
+                                         ("x.gltf", ["--format", "npz"])])
 def test_decode_refuses_an_output_named_as_another_format(capsys, tmp_path, name, extra):
     out = tmp_path / name
     assert main(["decode", str(GOLDEN / "horse_gallop_12_default.sgim"), "-o", str(out), *extra]) == 2
@@ -211,7 +212,8 @@ def test_info_describes_a_sgim(capsys):
     assert out.count("\n") == 1
     r = json.loads(out)
     assert (r["frames"], r["vertices"], r["faces"], r["fps"]) == (12, 8431, 16843, 30.0)
-    assert (r["rest_domain"], r["connectivity"], r["bones"], r["skinning"]) == ("vertices", "original", 48, "lbs")
+    assert (r["rest_domain"], r["connectivity"]) == ("vertices", "original")
+    assert (r["bones"], r["skinning"], r["dt_video"]) == (48, "lbs", False)
     assert r["complete"] is True and r["whole_frames"] == 12 and r["segments"] == 1
     assert r["bytes_total"] == path.stat().st_size == r["bytes_rest"] + sum(r["segment_bytes"])
     assert set(r["members"]) == {"manifest", "mesh", "weights"} and r["members"]["mesh"] > 10000
@@ -225,10 +227,11 @@ def test_info_describes_a_sgim(capsys):
 
 def test_view_refuses_a_file_that_is_not_sgim(datasets, tmp_path):
     src = datasets / "horse_gallop" / "anim.npz"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT / "filters"), os.environ.get("PYTHONPATH", "")]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT / "filters"),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "skingim.cli", "view", str(src), "--no-browser", "--port", "0"]
     try:  # a subprocess: a server that starts would otherwise serve forever
-        r = subprocess.run([sys.executable, "-m", "skingim.cli", "view", str(src), "--no-browser", "--port", "0"],
-                           env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"skingim view served {src}: {exc.stdout}")
     assert r.returncode == 2 and r.stdout == ""  # no "playing"
@@ -256,4 +259,5 @@ def test_a_cut_file_names_its_whole_frames_and_the_option(capsys, tmp_path, twis
     capsys.readouterr()
     assert main(["info", "--json", str(cut)]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["complete"] is False and r["whole_frames"] == 12 and r["frames"] == 24 and "segment 2" in r["tail_error"]
+    assert r["complete"] is False and (r["whole_frames"], r["frames"]) == (12, 24)
+    assert "segment 2" in r["tail_error"]

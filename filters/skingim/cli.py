@@ -15,7 +15,7 @@ import sys
 
 from skingim.errors import SkingimError
 
-COMMANDS = ["info", "gim", "decompose", "encode", "decode", "eval", "view", "batch"]
+COMMANDS = ["info", "gim", "decompose", "encode", "decode", "eval", "view", "batch", "export"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,207 @@
+"""`export_animation`: an animation or a `.sgim` -> glTF 2.0 (.glb/.gltf) or UsdSkel (.usda/.usdc/.usdz).
+
+An animation is encoded first with the encoder's options (rest domain "vertices", linear blend
+skinning: the skin glTF and UsdSkel play), and the rig is read back from that `.sgim` with the
+decoder; a `.sgim` gives its rig directly and its decoded frames are the reference. The morph
+targets are then fitted in the bind pose (`skingim.export.rig.fit_morphs`) against the reference
+frames, with as few targets as keep the bound, and the largest vertex error of every frame is
+measured on what the file stores. With compression (gltfpack) the compressed file's positions, as
+three.js computes them, are measured against the reference; if quantization pushed a frame over the
+bound the morphs are refitted to a tighter bound (up to `COMPRESS_TRIES` times).
+
+Nothing is left behind on an error: every file goes through a temporary sibling renamed at the end,
+and a bound that cannot be met writes nothing unless `force` is given.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from skingim.errors import SkingimError
+from skingim.export.rig import MAX_MORPHS, Rig, fit_morphs, frame_diagonals, rig_from_decoder
+
+__all__ = ["FORMATS", "Prepared", "prepare", "export_animation", "export_prepared", "output_format",
+           "COMPRESS_TRIES"]
+
+FORMATS = {".glb": "glb", ".gltf": "gltf", ".usda": "usda", ".usdc": "usdc", ".usdz": "usdz"}
+COMPRESS_TRIES = 4
+
+
+def output_format(path) -> str:
+    """The format of an output path from its suffix (one of `FORMATS`)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise SkingimError(f"{path}: unknown export format {suffix or '(no suffix)'!r}; use "
+                           + ", ".join(FORMATS))
+    return FORMATS[suffix]
+
+
+@dataclasses.dataclass
+class Prepared:
+    """An input made ready to export: its rig (no morphs yet), the reference frames P (k,n,3) the
+    error is measured against, the bound, and where they came from."""
+
+    src: str
+    rig: Rig
+    P: np.ndarray
+    target: float | None
+    info: dict
+    anim: object = None
+    seconds: float = 0.0
+
+
+def prepare(src, settings=None, progress=None) -> Prepared:
+    """Read (and encode, for an animation) an input once; `export_prepared` writes files from it."""
+    from skingim.codec.settings import EncodeSettings
+
+    s = (settings or EncodeSettings()).validate()
+    t0 = time.perf_counter()
+    rig, P, info, anim = _rig_of(str(src), s, progress)
+    if rig.n_frames != len(P):
+        raise SkingimError(f"{src}: {rig.n_frames} poses for {len(P)} frames")
+    target = s.target_error if s.target_error is not None else s.threshold_pct
+    return Prepared(str(src), rig, P, target, info, anim, time.perf_counter() - t0)
+
+
+def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object]:
+    """(rig, reference frames (k,n,3), info, source Animation or None) of an input path."""
+    from skingim.codec.decoder import Decoder
+
+    if Path(src).suffix.lower() == ".sgim":
+        with Decoder(src) as dec:
+            rig = rig_from_decoder(dec)
+            P = np.stack(list(dec.frames()))
+        return rig, P, {"reference": "decoded .sgim", "sgim_bytes": os.path.getsize(src)}, None
+    from skingim.codec.encoder import encode_animation
+    from skingim.io import load_animation, require_surface
+
+    anim = load_animation(src)
+    require_surface(anim.rest_pose, anim.F, str(src))
+    s = settings
+    if s.rest_domain == "gim" or s.connectivity == "gim" or s.dt == "on":
+        raise SkingimError("export needs per-vertex weights: rest domain vertices, connectivity original, "
+                           "no DT video (drop --rest-domain gim / --connectivity gim / --dt on)")
+    s = dataclasses.replace(s, rest_domain="vertices", dt="off",
+                            skinning="lbs" if s.skinning == "auto" else s.skinning).validate()
+    folder = tempfile.mkdtemp(prefix=".skingim-export-")
+    try:
+        sgim = os.path.join(folder, "encoded.sgim")
+        summary = encode_animation(anim, sgim, s, progress=report)
+        with Decoder(sgim) as dec:
+            rig = rig_from_decoder(dec)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    rig.name = anim.name or rig.name
+    P = np.asarray(anim.P, dtype=np.float64)
+    return rig, P, {"reference": "input", "sgim_bytes": int(summary["bytes_total"]),
+                    "skinning": summary["skinning"]}, anim
+
+
+def _write_plain(rig: Rig, fmt: str, path: str, attributes: dict) -> None:
+    if fmt in ("glb", "gltf"):
+        from skingim.export.gltf import write_gltf
+
+        with open(path, "wb") as fh:
+            write_gltf(rig, fh, fmt, attributes)
+    else:
+        from skingim.export.usd import write_usd
+
+        write_usd(rig, path, attributes)
+
+
+def export_animation(src, out, settings=None, *, morph_targets: int | None = None, compress: str = "none",
+                     force: bool = False, progress=None) -> dict:
+    """Export an animation or a `.sgim` to glTF / USD.
+
+    Parameters
+    ----------
+    src : input path (any animation `skingim.io.load_animation` reads, or a `.sgim`)
+    out : output path; its suffix picks the format (`FORMATS`)
+    settings : EncodeSettings (its `target_error`, or else its correction threshold, is the bound)
+    morph_targets : morph target count (None: the fewest that keep the bound, at most `MAX_MORPHS`)
+    compress : "none", "quantize" (KHR_mesh_quantization) or "meshopt" (+ EXT_meshopt_compression);
+        glTF only
+    force : write the closest file even when the bound is not reached (the report says so)
+
+    Returns
+    -------
+    dict report: target_error_pct, max_error_pct, frame_errors_pct (k,), morph_targets, bytes, ...
+    Raises SkingimError when the bound is not reached and not force (nothing written).
+    """
+    output_format(out)
+    _check_options(out, morph_targets, compress)
+    return export_prepared(prepare(src, settings, progress), out, morph_targets=morph_targets,
+                           compress=compress, force=force)
+
+
+def _check_options(out, morph_targets, compress) -> None:
+    from skingim.export.compress import COMPRESS
+
+    fmt = output_format(out)
+    if compress not in COMPRESS:
+        raise SkingimError(f"--compress must be one of {', '.join(COMPRESS)}, got {compress!r}")
+    if compress != "none" and fmt not in ("glb", "gltf"):
+        raise SkingimError(f"{out}: --compress {compress} is for glTF (.glb/.gltf) only")
+    if morph_targets is not None and not 0 <= int(morph_targets) <= 1024:
+        raise SkingimError(f"--morph-targets must be within [0, 1024], got {morph_targets}")
+
+
+def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, compress: str = "none",
+                    force: bool = False) -> dict:
+    """Write one export file of a `Prepared` input (see `export_animation`)."""
+    from skingim.export.compress import gltfpack, match_errors_pct, three_positions
+    from skingim.export.gltf import mesh_attributes
+    from skingim.outputs import atomic_file, temp_file
+
+    fmt = output_format(out)
+    _check_options(out, morph_targets, compress)
+    t0 = time.perf_counter() - prep.seconds
+    src, rig, P, target, info, anim = prep.src, prep.rig, prep.P, prep.target, prep.info, prep.anim
+    diags = frame_diagonals(P)
+    fitted, err = fit_morphs(rig, P, target, morph_targets)
+    plain_err = err
+    out = Path(out)
+    folder = out.parent if str(out.parent) else Path(".")
+    compressed = None
+    with temp_file(folder, out.name, "." + fmt) as tmp:
+        _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
+        final = tmp
+        if compress != "none":
+            with temp_file(folder, out.name, ".packed." + fmt) as packed:
+                goal = target
+                for _ in range(COMPRESS_TRIES):
+                    rep = gltfpack(final, packed, compress)
+                    err = match_errors_pct(P, three_positions(packed), diags)
+                    compressed = {"gltfpack": rep.get("data", {}), "tries": _ + 1}
+                    if morph_targets is not None or err.max() <= target or fitted.n_morphs >= MAX_MORPHS:
+                        break
+                    # quantization's share: fit the morphs that much tighter and pack again
+                    goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
+                    fitted, plain_err = fit_morphs(rig, P, goal, None)
+                    _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
+                reached = err.max() <= target
+                if reached or force:
+                    shutil.copyfile(packed, tmp)
+        reached = bool(err.max() <= target) if target is not None else True
+        if not reached and not force:
+            raise SkingimError(f"{src}: the export reaches {err.max():.4g} % (frame {int(err.argmax())}) "
+                               f"with {fitted.n_morphs} morph targets, above the bound {target:g} %; "
+                               "--force writes it anyway")
+        with open(tmp, "rb") as fh, atomic_file(out) as dst:
+            shutil.copyfileobj(fh, dst)
+    return {
+        "input": str(src), "output": str(out), "format": fmt, "compress": compress,
+        "target_error_pct": target, "max_error_pct": float(err.max()), "bound_reached": reached,
+        "frame_errors_pct": [float(x) for x in err], "uncompressed_max_error_pct": float(plain_err.max()),
+        "morph_targets": fitted.n_morphs, "joints": fitted.n_joints, "vertices": len(fitted.X),
+        "faces": len(fitted.F), "frames": fitted.n_frames, "fps": fitted.fps, "bytes": out.stat().st_size,
+        "reference": info["reference"], "sgim_bytes": info["sgim_bytes"],
+        "seconds": time.perf_counter() - t0, **({"gltfpack": compressed} if compressed else {}),
+    }

@@ -1,0 +1,496 @@
+"""`skingim export`: glTF 2.0 and UsdSkel files checked by the real tools.
+
+* the bind-pose morph fit on closed-form data (a skin plus known bind-space morphs);
+* the Khronos glTF-Validator (npm gltf-validator) on .glb, .gltf and the gltfpack-compressed .glb;
+* three.js (npm three) computes the positions itself - AnimationMixer, SkinnedMesh.getVertexPosition
+  (morphs, then skinning) - in headless Chromium through player/three.html, and they match the
+  input within the error the export reports at every frame of the clips;
+* usd-core's UsdSkel.BakeSkinning gives the same positions from .usda / .usdc / .usdz;
+* the three.js `.sgim` loader (player/src/three/SgimLoader.js) matches `skingim.codec.decoder`
+  within 1e-6 of the diagonal;
+* bad input: one line, exit 2, nothing left behind.
+
+Clips of 12 frames of horse_gallop and elastic_cow keep the default suite fast; the slow test runs
+every frame of both. The npm packages come from player/package-lock.json (`make setup`).
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PLAYER = ROOT / "player"
+NODE = shutil.which("node")
+MODULES = PLAYER / "node_modules"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+FRAMES = 12
+BOUND = 0.3
+SLACK = 1e-3  # percent: float32 arithmetic in three.js / UsdSkel against the float64 evaluation
+
+needs_npm = pytest.mark.skipif(
+    NODE is None or not (MODULES / "three").is_dir() or not (MODULES / "gltfpack").is_dir()
+    or not (MODULES / "gltf-validator").is_dir(),
+    reason="needs node and player/node_modules (make setup: npm ci --prefix player)")
+try:
+    import selenium  # noqa: F401
+    HAVE_SELENIUM = True
+except ImportError:
+    HAVE_SELENIUM = False
+needs_browser = pytest.mark.skipif(not (CHROMIUM and DRIVER and HAVE_SELENIUM),
+                                   reason="needs chromium, chromium-driver and selenium (make setup)")
+
+
+def _skingim(*args):
+    return subprocess.run([sys.executable, "-m", "skingim.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": f"{ROOT / 'filters'}:{ROOT}"})
+
+
+def _validate(*paths) -> list[dict]:
+    run = subprocess.run([NODE, str(PLAYER / "tools" / "gltf_validate.cjs"), *map(str, paths)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    return [json.loads(line) for line in run.stdout.splitlines()]
+
+
+def _clip(out: Path, datasets: Path, name: str, frames: int | None) -> Path:
+    src = datasets / name / "anim.npz"
+    if not src.is_file():
+        pytest.skip(f"dataset {src} is missing")
+    a = np.load(src)
+    clip = out / f"{name}{frames or 'all'}.npz"
+    np.savez(clip, vertices=a["vertices"][:frames], faces=a["faces"], fps=a["fps"])
+    return clip
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory, datasets):
+    """Each clip prepared once (encoded at 0.3 %), then exported to every format."""
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_prepared, prepare
+
+    out = tmp_path_factory.mktemp("export")
+    files = {}
+    for name in ("horse_gallop", "elastic_cow"):
+        clip = _clip(out, datasets, name, FRAMES)
+        prep = prepare(clip, EncodeSettings(target_error=BOUND))
+        rep = {}
+        for ext in ("glb", "gltf", "usda", "usdc", "usdz"):
+            rep[ext] = export_prepared(prep, out / f"{name}.{ext}")
+        if NODE and (MODULES / "gltfpack").is_dir():
+            rep["meshopt"] = export_prepared(prep, out / f"{name}_meshopt.glb", compress="meshopt")
+            rep["quantize"] = export_prepared(prep, out / f"{name}_quantize.glb", compress="quantize")
+        files[name] = (prep, rep)
+    return out, files
+
+
+# ------------------------------------------------------------------------------------------------
+# the fit on closed-form data
+
+def _synthetic(k=9, morphs=2, seed=3):
+    """A tube of 2 bones bending, plus `morphs` bind-space displacement fields with known weights."""
+    from scipy.spatial.transform import Rotation
+    from skingim.export.rig import Rig
+
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 16, endpoint=False), np.linspace(0, 2, 12))
+    X = np.stack([0.3 * np.cos(u), 0.3 * np.sin(u), v], -1).reshape(-1, 3)
+    n = len(X)
+    F = []
+    for r in range(11):
+        for c in range(16):
+            a, b, d, e = r * 16 + c, r * 16 + (c + 1) % 16, (r + 1) * 16 + c, (r + 1) * 16 + (c + 1) % 16
+            F += [(a, b, d), (b, e, d)]
+    t = np.clip(X[:, 2] - 0.5, 0, 1)
+    joints = np.zeros((n, 4), dtype=np.int64)
+    joints[:, 1] = 1
+    weights = np.zeros((n, 4))
+    weights[:, 0], weights[:, 1] = 1 - t, t
+    R = np.zeros((k, 2, 3, 3))
+    T = np.zeros((k, 2, 3))
+    for f in range(k):
+        R[f, 0] = np.eye(3)
+        R[f, 1] = Rotation.from_rotvec([0.6 * np.sin(f / 2), 0, 0]).as_matrix()
+        T[f, 1] = np.array([0, 0, 1.0]) - R[f, 1] @ np.array([0, 0, 1.0])  # about the joint at z = 1
+    D = 0.02 * rng.standard_normal((morphs, n, 3)) * (X[:, 2] > 1.2)[None, :, None]
+    C = rng.uniform(0, 1, (k, morphs))
+    rig = Rig(X=X, F=np.array(F), joints=joints, weights=weights, R=R, T=T, names=["a", "b"], fps=30.0,
+              morphs=np.zeros((0, n, 3)), coefs=np.zeros((k, 0)))
+    M = np.einsum("ns,fnsab->fnab", weights, R[:, joints])
+    tt = np.einsum("ns,fnsa->fna", weights, T[:, joints])
+    Xk = X[None] + np.einsum("fm,mna->fna", C, D)
+    P = np.einsum("fnab,fnb->fna", M, Xk) + tt
+    return rig, P
+
+
+def test_bind_pose_morphs_recover_closed_form_displacements():
+    """Frames made of a skin plus 2 bind-space morphs: the fit needs exactly 2 targets and reaches
+    the 8-bit weight grid's error; fitted after skinning instead (in the posed space, as the codec's
+    residual basis is) the same 2 fields leave an error many times larger."""
+    from skingim.export.rig import bind_displacements, fit_morphs, frame_diagonals, frame_errors_pct
+
+    rig, P = _synthetic()
+    fitted, err = fit_morphs(rig, P, 0.05)
+    assert fitted.n_morphs == 2
+    assert err.max() <= 0.05
+    assert np.allclose(frame_errors_pct(fitted, P), err)
+    # the displacements of the bare skin are exactly the morph sums (2 principal directions)
+    E = bind_displacements(rig, P).reshape(len(P), -1)
+    s = np.linalg.svd(E, compute_uv=False)
+    assert s[2] < 1e-9 * s[0]
+    # a posed-space basis of 2 added in the bind pose does not fit (what the export must not do)
+    k, n = len(P), len(rig.X)
+    M = np.einsum("ns,fnsab->fnab", rig.weights, rig.R[:, rig.joints])
+    tt = np.einsum("ns,fnsa->fna", rig.weights, rig.T[:, rig.joints])
+    resid = (P - np.einsum("fnab,nb->fna", M, rig.X) - tt).reshape(k, -1)
+    U, S, Vt = np.linalg.svd(resid, full_matrices=False)
+    wrong = rig.X[None] + ((U[:, :2] * S[:2]) @ Vt[:2]).reshape(k, n, 3)  # posed fields as bind offsets
+    Pw = np.einsum("fnab,fnb->fna", M, wrong) + tt
+    e_wrong = 100 * np.linalg.norm(Pw - P, axis=2).max(axis=1) / frame_diagonals(P)
+    assert e_wrong.max() > 5 * err.max()
+
+
+def test_no_morphs_when_the_skin_holds_and_count_zero():
+    from skingim.export.rig import fit_morphs
+
+    rig, P = _synthetic(morphs=1)
+    fitted, err = fit_morphs(rig, P, None, count=0)
+    assert fitted.n_morphs == 0 and err.max() > 0.1  # the morph field is needed
+    fitted, err = fit_morphs(rig, P, 50.0)
+    assert fitted.n_morphs == 0 and err.max() <= 50.0
+
+
+def test_weights_quantized_to_bytes_sum_to_255():
+    from skingim.export.rig import quantize_weights
+
+    rng = np.random.default_rng(0)
+    w = rng.dirichlet([0.5] * 4, size=2000)
+    q = quantize_weights(w)
+    assert q.dtype == np.uint8 and (q.astype(int).sum(axis=1) == 255).all()
+    assert np.abs(q / 255.0 - w).max() <= 1.0 / 255.0
+
+
+def test_too_many_joints_for_joints_0():
+    """JOINTS_0 holds unsigned shorts: more joints than that is refused in one line."""
+    from skingim.errors import SkingimError
+    from skingim.export.gltf import gltf_document
+
+    rig, _ = _synthetic(k=1)
+    b = 70000
+    big = type(rig)(X=rig.X, F=rig.F, joints=rig.joints, weights=rig.weights,
+                    R=np.broadcast_to(np.eye(3), (1, b, 3, 3)).copy(), T=np.zeros((1, b, 3)),
+                    names=[f"j{j}" for j in range(b)], fps=30.0, morphs=rig.morphs, coefs=rig.coefs)
+    with pytest.raises(SkingimError, match="joints"):
+        gltf_document(big)
+
+
+def test_scaled_joints_are_written_as_two_nodes(tmp_path):
+    """A joint whose linear part is not a rotation (a scaled joint): U S V^T over two nodes, and the
+    positions three.js computes in node from the file match the rig."""
+    from skingim.export.gltf import write_gltf
+    from skingim.export.rig import rig_positions
+
+    if NODE is None or not (MODULES / "three").is_dir():
+        pytest.skip("needs node and player/node_modules")
+    rig, P = _synthetic(morphs=0)
+    S = np.diag([1.0, 1.3, 0.8])
+    rig.R = rig.R @ S  # scales along the bone's own axes, then rotates
+    rig.T = rig.T.copy()
+    st = rig.stored()
+    with open(tmp_path / "s.glb", "wb") as fh:
+        write_gltf(st, fh, "glb")
+    from skingim.export.compress import three_positions
+
+    Y = three_positions(str(tmp_path / "s.glb"))
+    Z = np.stack([rig_positions(st, f) for f in range(st.n_frames)])
+    assert np.abs(Y - Z).max() < 1e-5 * np.ptp(Z, axis=1).max()
+    rep = _validate(tmp_path / "s.glb")[0]
+    assert rep["errors"] == 0 and rep["warnings"] == 0, rep
+
+
+# ------------------------------------------------------------------------------------------------
+# real data
+
+@needs_npm
+def test_khronos_validator_and_reported_errors(exports):
+    """No error or warning on the plain exports; gltfpack's files: only the two warnings its layout
+    implies (see docs/export.md) and the info that the validator does not read meshopt."""
+    out, files = exports
+    allowed = {"NODE_SKINNED_MESH_NON_ROOT", "NODE_SKINNED_MESH_LOCAL_TRANSFORMS"}
+    for name, (_, rep) in files.items():
+        plain = _validate(out / f"{name}.glb", out / f"{name}.gltf")
+        for r in plain:
+            assert r["errors"] == 0 and r["warnings"] == 0, r
+        for r in _validate(out / f"{name}_meshopt.glb", out / f"{name}_quantize.glb"):
+            assert r["errors"] == 0, r
+            assert {m["code"] for m in r["messages"] if m["severity"] == "warning"} <= allowed, r
+        assert "EXT_meshopt_compression" in _validate(out / f"{name}_meshopt.glb")[0]["extensionsUsed"]
+        assert "KHR_mesh_quantization" in _validate(out / f"{name}_quantize.glb")[0]["extensionsUsed"]
+        for key, r in rep.items():
+            assert r["bound_reached"] and r["max_error_pct"] <= BOUND, (name, key, r["max_error_pct"])
+            assert len(r["frame_errors_pct"]) == FRAMES
+            assert max(r["frame_errors_pct"]) == r["max_error_pct"]
+        # the compressed file is smaller than the plain one, and a residual needs morph targets
+        assert rep["meshopt"]["bytes"] < rep["quantize"]["bytes"] < rep["glb"]["bytes"]
+        sys.stderr.write(f"export {name}: " + json.dumps({k: (r["bytes"], round(r["max_error_pct"], 4),
+                                                              r["morph_targets"]) for k, r in rep.items()})
+                         + "\n")
+
+
+def test_usd_bake_matches_input_within_reported_error(exports):
+    """usd-core reads each USD flavour back; UsdSkel.BakeSkinning's points match the input."""
+    from pxr import Usd, UsdSkel
+    from skingim.export.rig import frame_diagonals
+    from skingim.export.usd import usd_positions
+
+    out, files = exports
+    for name, (prep, rep) in files.items():
+        d = frame_diagonals(prep.P)
+        for ext in ("usda", "usdc", "usdz"):
+            path = out / f"{name}.{ext}"
+            stage = Usd.Stage.Open(str(path))
+            skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Root/Skeleton"))
+            assert len(skel.GetJointsAttr().Get()) == rep[ext]["joints"]
+            Y = usd_positions(str(path))
+            assert Y.shape == prep.P.shape
+            err = 100 * np.linalg.norm(Y - prep.P, axis=2).max(axis=1) / d
+            assert (err <= np.asarray(rep[ext]["frame_errors_pct"]) + SLACK).all(), (name, ext, err.max())
+            # the frames move: the comparison is not passing on a static mesh
+            assert 100 * np.linalg.norm(prep.P[0] - prep.P[-1], axis=1).max() / d[0] > 20 * BOUND
+
+
+# ------------------------------------------------------------------------------------------------
+# three.js in headless Chromium
+
+class _Handler(http.server.SimpleHTTPRequestHandler):
+    extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map, ".js": "text/javascript",
+                      ".mjs": "text/javascript", ".wasm": "application/wasm", ".glb": "model/gltf-binary"}
+
+    def __init__(self, *a, files=None, **kw):
+        self.files = files
+        super().__init__(*a, **kw)
+
+    def translate_path(self, path):
+        path = path.split("?", 1)[0]
+        if path.startswith("/files/"):
+            return str(Path(self.files) / Path(path[len("/files/"):]).name)
+        return super().translate_path(path)
+
+    def log_message(self, *a):
+        pass
+
+
+@pytest.fixture(scope="module")
+def server(exports):
+    out, files = exports
+    handler = functools.partial(_Handler, directory=str(PLAYER), files=str(out))
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{srv.server_address[1]}", out, files
+    srv.shutdown()
+    srv.server_close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=800,600",
+              "--hide-scrollbars"):
+        opts.add_argument(a)
+    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    drv.set_script_timeout(300)
+    yield drv
+    drv.quit()
+
+
+def _page(browser, url, timeout=120.0) -> dict:
+    browser.get(url)
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        st = browser.execute_script("return window.exportPage ? window.exportPage.state : null")
+        if st in ("ready", "error"):
+            break
+        time.sleep(0.1)
+    return browser.execute_script(
+        "return {state: exportPage.state, error: exportPage.error, info: exportPage.info}")
+
+
+def _three_positions(browser, frames: list, n: int) -> np.ndarray:
+    got = browser.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        "exportPage.positions(arguments[0]).then(done, (e) => done(String(e)));", frames)
+    assert not isinstance(got, str), got
+    return np.asarray(got, dtype=np.float64).reshape(len(frames), -1, 3)
+
+
+@needs_npm
+@needs_browser
+@pytest.mark.player
+def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, server):
+    """GLTFLoader loads the plain and the meshopt-compressed glb; three's own skinning + morphs at
+    every frame of the clips match the input within the error the export reported for that frame."""
+    from skingim.export.compress import match_errors_pct
+    from skingim.export.rig import frame_diagonals
+
+    base, out, files = server
+    for name, (prep, rep) in files.items():
+        d = frame_diagonals(prep.P)
+        for key, fname in (("glb", f"{name}.glb"), ("meshopt", f"{name}_meshopt.glb")):
+            api = _page(browser, f"{base}/three.html?src=/files/{fname}")
+            assert api["state"] == "ready", api
+            info = api["info"]
+            assert info["skinned"] and info["frames"] == FRAMES
+            assert info["morphTargets"] == rep[key]["morph_targets"] and info["joints"] == rep[key]["joints"]
+            Y = _three_positions(browser, list(range(FRAMES)), info["vertices"])
+            if key == "glb":  # the input's vertex order
+                err = 100 * np.linalg.norm(Y - prep.P, axis=2).max(axis=1) / d
+            else:  # gltfpack reorders and merges vertices
+                err = match_errors_pct(prep.P, Y, d)
+            allowed = np.asarray(rep[key]["frame_errors_pct"]) + SLACK
+            assert (err <= allowed).all(), (name, key, err.max(), rep[key]["max_error_pct"])
+            sys.stderr.write(f"three.js {name} {key}: max error {err.max():.4f} % "
+                             f"(reported {rep[key]['max_error_pct']:.4f} %)\n")
+
+
+@needs_npm
+@needs_browser
+@pytest.mark.player
+def test_three_sgim_loader_matches_python_decoder(browser, server, datasets):
+    """SgimLoader in three.js: its positions match `skingim decode` within 1e-6 of the diagonal, with
+    the residual basis and the corrections of a real file; a geometry-image file is refused."""
+    from skingim.codec.decoder import Decoder
+
+    base, out, _ = server
+    clip = _clip(out, datasets, "elastic_cow", FRAMES)
+    path = out / "cow_basis.sgim"
+    run = _skingim("encode", clip, "-o", path, "--basis-components", "4", "--no-progress", "--json")
+    assert run.returncode == 0, run.stderr
+    with Decoder(path) as dec:
+        ref = np.stack(list(dec.frames()))
+        assert dec.header.basis is not None and dec.header.corrections is not None
+    api = _page(browser, f"{base}/three.html?src=/files/{path.name}")
+    assert api["state"] == "ready", api
+    Y = _three_positions(browser, list(range(FRAMES)), api["info"]["vertices"])
+    diag = np.linalg.norm(np.ptp(ref.reshape(-1, 3), axis=0))
+    assert np.abs(Y - ref).max() <= 1e-6 * diag, np.abs(Y - ref).max() / diag
+    assert np.abs(ref[0] - ref[-1]).max() > 1e-2 * diag
+    gim = out / "cow_gim.sgim"
+    run = _skingim("encode", clip, "-o", gim, "--connectivity", "gim", "--bones", "8", "--no-progress")
+    assert run.returncode == 0, run.stderr
+    api = _page(browser, f"{base}/three.html?src=/files/{gim.name}")
+    assert api["state"] == "error" and "rest domain gim" in api["error"], api
+
+
+# ------------------------------------------------------------------------------------------------
+# bad input
+
+def _one_line_exit_2(run, *words):
+    assert run.returncode == 2, (run.returncode, run.stderr)
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in run.stderr, run.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+def test_bad_inputs_one_line_nothing_left(tmp_path, datasets):
+    clip = _clip(tmp_path, datasets, "elastic_cow", 6)
+    before = set(os.listdir(tmp_path))
+    # an unknown format
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.fbx"), "x.fbx", "format")
+    # compression is for glTF
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.usdc", "--compress", "meshopt"), "glTF")
+    # an unwritable output (its folder is a file)
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.npz" / "y.glb"), "y.glb")
+    # an existing output without --force
+    (tmp_path / "keep.glb").write_bytes(b"mine")
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "keep.glb"), "exists")
+    assert (tmp_path / "keep.glb").read_bytes() == b"mine"
+    # a mesh without faces (a point cloud): no surface to skin
+    a = np.load(clip)
+    np.savez(tmp_path / "points.npz", vertices=a["vertices"], faces=np.zeros((0, 3), np.int64), fps=a["fps"])
+    before.add("points.npz")
+    before.add("keep.glb")
+    _one_line_exit_2(_skingim("export", tmp_path / "points.npz", "-o", tmp_path / "p.glb"))
+    # a bound that cannot be reached with no morph targets: nothing written; --force writes it
+    out = tmp_path / "tight.glb"
+    tight = ("--target-error", "0.001", "--morph-targets", "0", "--bones", "4")
+    line = _one_line_exit_2(_skingim("export", clip, "-o", out, *tight), "0.001", "--force")
+    assert not out.exists()
+    assert set(os.listdir(tmp_path)) == before, set(os.listdir(tmp_path)) ^ before
+    run = _skingim("export", clip, "-o", out, *tight, "--force", "--json")
+    _one_line_exit_2(run, "not reached", "written anyway")
+    rep = json.loads(run.stdout)
+    assert not rep["bound_reached"] and rep["max_error_pct"] > 0.001 and out.exists()
+    assert rep["target_error_pct"] == 0.001 and len(rep["frame_errors_pct"]) == 6
+    assert line
+
+
+def test_export_of_a_gim_sgim_is_refused(tmp_path, datasets):
+    clip = _clip(tmp_path, datasets, "elastic_cow", 4)
+    gim = tmp_path / "g.sgim"
+    run = _skingim("encode", clip, "-o", gim, "--connectivity", "gim", "--bones", "4", "--no-progress")
+    assert run.returncode == 0, run.stderr
+    _one_line_exit_2(_skingim("export", gim, "-o", tmp_path / "g.glb"), "rest domain")
+    assert not (tmp_path / "g.glb").exists()
+
+
+def test_export_of_a_sgim_cli_json(tmp_path, datasets):
+    """From a .sgim: the decoded frames are the reference; the JSON report and the file agree."""
+    clip = _clip(tmp_path, datasets, "elastic_cow", 8)
+    sg = tmp_path / "c.sgim"
+    assert _skingim("encode", clip, "-o", sg, "--bones", "8", "--no-progress").returncode == 0
+    run = _skingim("export", sg, "-o", tmp_path / "c.glb", "--target-error", "0.2", "--json")
+    assert run.returncode == 0, run.stderr
+    rep = json.loads(run.stdout)
+    assert rep["reference"] == "decoded .sgim" and rep["bound_reached"] and rep["max_error_pct"] <= 0.2
+    assert rep["bytes"] == (tmp_path / "c.glb").stat().st_size and rep["frames"] == 8
+
+
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+@needs_npm
+def test_every_frame_of_horse_gallop_and_elastic_cow(tmp_path, datasets):
+    """All frames: the meshopt glb's positions as three.js computes them (node), and UsdSkel's, are
+    within the reported error of the input at every frame."""
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_prepared, prepare
+    from skingim.export.compress import match_errors_pct, three_positions
+    from skingim.export.rig import frame_diagonals
+    from skingim.export.usd import usd_positions
+
+    for name in ("horse_gallop", "elastic_cow"):
+        clip = _clip(tmp_path, datasets, name, None)
+        prep = prepare(clip, EncodeSettings(target_error=BOUND))
+        d = frame_diagonals(prep.P)
+        for fname, kw in ((f"{name}.glb", {}), (f"{name}_m.glb", {"compress": "meshopt"})):
+            rep = export_prepared(prep, tmp_path / fname, **kw)
+            assert rep["bound_reached"]
+            Y = three_positions(str(tmp_path / fname))
+            if kw:
+                err = match_errors_pct(prep.P, Y, d)
+            else:
+                err = 100 * np.linalg.norm(Y - prep.P, axis=2).max(1) / d
+            assert (err <= np.asarray(rep["frame_errors_pct"]) + SLACK).all()
+        rep = export_prepared(prep, tmp_path / f"{name}.usdc")
+        Y = usd_positions(str(tmp_path / f"{name}.usdc"))
+        err = 100 * np.linalg.norm(Y - prep.P, axis=2).max(1) / d
+        assert (err <= np.asarray(rep["frame_errors_pct"]) + SLACK).all()

@@ -8,16 +8,19 @@ export SKINGIM_DATASETS ?= $(SHARED)
 .PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
-# browser of the player tests, node for the player's pose decoder test (tests/test_poses.py) and the
+# browser of the player tests, node for the player's pose decoder test (tests/test_poses.py), npm for
+# the export's npm packages (three, gltf-validator, gltfpack: player/package-lock.json) and the
 # X tools of the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
-	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs \
+	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs npm \
 	xvfb xauth xdotool x11-utils x11-apps
 
 setup: system-deps
 	$(PY) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[dev]'
+	# three, gltf-validator and gltfpack for `skingim export` and its tests (player/package-lock.json)
+	npm ci --prefix player --no-audit --no-fund --loglevel=error
 
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:

@@ -8,25 +8,28 @@ export SKINGIM_DATASETS ?= $(SHARED)
 .PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
-# browser of the player tests, node for the player's pose decoder test (tests/test_poses.py), npm for
-# the export's npm packages (three, gltf-validator, gltfpack: player/package-lock.json) and the
-# X tools of the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
+# browser of the player tests, node for the player's pose decoder test (tests/test_poses.py) and the
+# export (npm: Debian's own package when node came without it, see system-deps) and the X tools of
+# the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
-	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs npm \
+	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs \
 	xvfb xauth xdotool x11-utils x11-apps
 
 setup: system-deps
 	$(PY) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[dev]'
-	# three, gltf-validator and gltfpack for `skingim export` and its tests (player/package-lock.json)
+	# three, gltf-validator and gltfpack for `skingim export` and its tests (player/package-lock.json;
+	# the npm of a node that bundles it, e.g. NodeSource's, else Debian's package npm)
 	npm ci --prefix player --no-audit --no-fund --loglevel=error
 
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:
 	@if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 	  apt-get -o DPkg::Lock::Timeout=600 update -qq && DEBIAN_FRONTEND=noninteractive \
-	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq $(APT_PACKAGES) >/dev/null; \
+	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq $(APT_PACKAGES) >/dev/null && \
+	  { command -v npm >/dev/null 2>&1 || DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq npm >/dev/null; }; \
 	else echo "make setup: install these Debian packages first if missing: $(APT_PACKAGES)"; fi
 
 # the MeshLab plugin in both flavours: plugins/build/libfilter_skingim_double.so (MeshLab 2025.07d,

@@ -10,7 +10,7 @@
   within 1e-6 of the diagonal;
 * bad input: one line, exit 2, nothing left behind.
 
-Clips of 12 frames of horse_gallop and elastic_cow keep the default suite fast; the slow test runs
+Clips of 8 frames of horse_gallop and elastic_cow keep the default suite fast; the slow test runs
 every frame of both. The npm packages come from player/package-lock.json (`make setup`).
 """
 
@@ -36,7 +36,7 @@ NODE = shutil.which("node")
 MODULES = PLAYER / "node_modules"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
-FRAMES = 12
+FRAMES = 8
 BOUND = 0.3
 SLACK = 1e-3  # percent: float32 arithmetic in three.js / UsdSkel against the float64 evaluation
 
@@ -91,7 +91,6 @@ def exports(tmp_path_factory, datasets):
             rep[ext] = export_prepared(prep, out / f"{name}.{ext}")
         if NODE and (MODULES / "gltfpack").is_dir():
             rep["meshopt"] = export_prepared(prep, out / f"{name}_meshopt.glb", compress="meshopt")
-            rep["quantize"] = export_prepared(prep, out / f"{name}_quantize.glb", compress="quantize")
         files[name] = (prep, rep)
     return out, files
 
@@ -233,17 +232,16 @@ def test_khronos_validator_and_reported_errors(exports):
         plain = _validate(out / f"{name}.glb", out / f"{name}.gltf")
         for r in plain:
             assert r["errors"] == 0 and r["warnings"] == 0, r
-        for r in _validate(out / f"{name}_meshopt.glb", out / f"{name}_quantize.glb"):
-            assert r["errors"] == 0, r
-            assert {m["code"] for m in r["messages"] if m["severity"] == "warning"} <= allowed, r
-        assert "EXT_meshopt_compression" in _validate(out / f"{name}_meshopt.glb")[0]["extensionsUsed"]
-        assert "KHR_mesh_quantization" in _validate(out / f"{name}_quantize.glb")[0]["extensionsUsed"]
+        r = _validate(out / f"{name}_meshopt.glb")[0]
+        assert r["errors"] == 0, r
+        assert {m["code"] for m in r["messages"] if m["severity"] == "warning"} <= allowed, r
+        assert {"EXT_meshopt_compression", "KHR_mesh_quantization"} <= set(r["extensionsUsed"]), r
         for key, r in rep.items():
             assert r["bound_reached"] and r["max_error_pct"] <= BOUND, (name, key, r["max_error_pct"])
             assert len(r["frame_errors_pct"]) == FRAMES
             assert max(r["frame_errors_pct"]) == r["max_error_pct"]
         # the compressed file is smaller than the plain one, and a residual needs morph targets
-        assert rep["meshopt"]["bytes"] < rep["quantize"]["bytes"] < rep["glb"]["bytes"]
+        assert rep["meshopt"]["bytes"] < rep["glb"]["bytes"] / 3 and rep["glb"]["morph_targets"] > 0
         sys.stderr.write(f"export {name}: " + json.dumps({k: (r["bytes"], round(r["max_error_pct"], 4),
                                                               r["morph_targets"]) for k, r in rep.items()})
                          + "\n")
@@ -369,19 +367,32 @@ def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, se
                              f"(reported {rep[key]['max_error_pct']:.4f} %)\n")
 
 
+@pytest.fixture(scope="module")
+def sgims(exports, datasets):
+    """elastic_cow's clip encoded with the CLI: with a residual basis of 4 (rest domain vertices,
+    corrections too) and with connectivity gim (no per-vertex weights)."""
+    out, _ = exports
+    clip = _clip(out, datasets, "elastic_cow", FRAMES)
+    files = {"basis": out / "cow_basis.sgim", "gim": out / "cow_gim.sgim"}
+    cases = (("basis", clip, ["--basis-components", "4"]),
+             ("gim", _clip(out, datasets, "elastic_cow", 2), ["--connectivity", "gim", "--bones", "2",
+                                                              "--width", "32"]))
+    for key, src, extra in cases:
+        run = _skingim("encode", src, "-o", files[key], "--no-progress", "--json", *extra)
+        assert run.returncode == 0, run.stderr
+    return files
+
+
 @needs_npm
 @needs_browser
 @pytest.mark.player
-def test_three_sgim_loader_matches_python_decoder(browser, server, datasets):
+def test_three_sgim_loader_matches_python_decoder(browser, server, sgims):
     """SgimLoader in three.js: its positions match `skingim decode` within 1e-6 of the diagonal, with
     the residual basis and the corrections of a real file; a geometry-image file is refused."""
     from skingim.codec.decoder import Decoder
 
     base, out, _ = server
-    clip = _clip(out, datasets, "elastic_cow", FRAMES)
-    path = out / "cow_basis.sgim"
-    run = _skingim("encode", clip, "-o", path, "--basis-components", "4", "--no-progress", "--json")
-    assert run.returncode == 0, run.stderr
+    path = sgims["basis"]
     with Decoder(path) as dec:
         ref = np.stack(list(dec.frames()))
         assert dec.header.basis is not None and dec.header.corrections is not None
@@ -391,11 +402,30 @@ def test_three_sgim_loader_matches_python_decoder(browser, server, datasets):
     diag = np.linalg.norm(np.ptp(ref.reshape(-1, 3), axis=0))
     assert np.abs(Y - ref).max() <= 1e-6 * diag, np.abs(Y - ref).max() / diag
     assert np.abs(ref[0] - ref[-1]).max() > 1e-2 * diag
-    gim = out / "cow_gim.sgim"
-    run = _skingim("encode", clip, "-o", gim, "--connectivity", "gim", "--bones", "8", "--no-progress")
-    assert run.returncode == 0, run.stderr
-    api = _page(browser, f"{base}/three.html?src=/files/{gim.name}")
+    api = _page(browser, f"{base}/three.html?src=/files/{sgims['gim'].name}")
     assert api["state"] == "error" and "rest domain gim" in api["error"], api
+
+
+def test_export_of_a_sgim(sgims, tmp_path):
+    """From a .sgim the decoded frames are the reference: the CLI's JSON and the file agree; a
+    .sgim with a geometry image (no per-vertex weights) is refused in one line, and a bound that no
+    file reaches writes nothing unless --force, which writes it and still exits 2."""
+    run = _skingim("export", sgims["basis"], "-o", tmp_path / "c.glb", "--target-error", "0.2", "--json")
+    assert run.returncode == 0, run.stderr
+    rep = json.loads(run.stdout)
+    assert rep["reference"] == "decoded .sgim" and rep["bound_reached"] and rep["max_error_pct"] <= 0.2
+    assert rep["bytes"] == (tmp_path / "c.glb").stat().st_size and rep["frames"] == FRAMES
+    _one_line_exit_2(_skingim("export", sgims["gim"], "-o", tmp_path / "g.glb"), "rest domain")
+    out = tmp_path / "tight.glb"
+    tight = ("--target-error", "0.001", "--morph-targets", "0")
+    _one_line_exit_2(_skingim("export", sgims["basis"], "-o", out, *tight), "0.001", "--force")
+    assert sorted(os.listdir(tmp_path)) == ["c.glb"], os.listdir(tmp_path)
+    run = _skingim("export", sgims["basis"], "-o", out, *tight, "--force", "--json")
+    _one_line_exit_2(run, "not reached", "written anyway")
+    rep = json.loads(run.stdout)
+    assert not rep["bound_reached"] and rep["max_error_pct"] > 0.001 and out.exists()
+    assert rep["target_error_pct"] == 0.001 and len(rep["frame_errors_pct"]) == FRAMES
+    assert rep["morph_targets"] == 0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -417,51 +447,19 @@ def test_bad_inputs_one_line_nothing_left(tmp_path, datasets):
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.fbx"), "x.fbx", "format")
     # compression is for glTF
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.usdc", "--compress", "meshopt"), "glTF")
-    # an unwritable output (its folder is a file)
-    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.npz" / "y.glb"), "y.glb")
     # an existing output without --force
     (tmp_path / "keep.glb").write_bytes(b"mine")
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "keep.glb"), "exists")
     assert (tmp_path / "keep.glb").read_bytes() == b"mine"
+    # an unwritable output (its folder is a file)
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "keep.glb" / "y.glb"), "y.glb")
     # a mesh without faces (a point cloud): no surface to skin
     a = np.load(clip)
     np.savez(tmp_path / "points.npz", vertices=a["vertices"], faces=np.zeros((0, 3), np.int64), fps=a["fps"])
     before.add("points.npz")
     before.add("keep.glb")
     _one_line_exit_2(_skingim("export", tmp_path / "points.npz", "-o", tmp_path / "p.glb"))
-    # a bound that cannot be reached with no morph targets: nothing written; --force writes it
-    out = tmp_path / "tight.glb"
-    tight = ("--target-error", "0.001", "--morph-targets", "0", "--bones", "4")
-    line = _one_line_exit_2(_skingim("export", clip, "-o", out, *tight), "0.001", "--force")
-    assert not out.exists()
     assert set(os.listdir(tmp_path)) == before, set(os.listdir(tmp_path)) ^ before
-    run = _skingim("export", clip, "-o", out, *tight, "--force", "--json")
-    _one_line_exit_2(run, "not reached", "written anyway")
-    rep = json.loads(run.stdout)
-    assert not rep["bound_reached"] and rep["max_error_pct"] > 0.001 and out.exists()
-    assert rep["target_error_pct"] == 0.001 and len(rep["frame_errors_pct"]) == 6
-    assert line
-
-
-def test_export_of_a_gim_sgim_is_refused(tmp_path, datasets):
-    clip = _clip(tmp_path, datasets, "elastic_cow", 4)
-    gim = tmp_path / "g.sgim"
-    run = _skingim("encode", clip, "-o", gim, "--connectivity", "gim", "--bones", "4", "--no-progress")
-    assert run.returncode == 0, run.stderr
-    _one_line_exit_2(_skingim("export", gim, "-o", tmp_path / "g.glb"), "rest domain")
-    assert not (tmp_path / "g.glb").exists()
-
-
-def test_export_of_a_sgim_cli_json(tmp_path, datasets):
-    """From a .sgim: the decoded frames are the reference; the JSON report and the file agree."""
-    clip = _clip(tmp_path, datasets, "elastic_cow", 8)
-    sg = tmp_path / "c.sgim"
-    assert _skingim("encode", clip, "-o", sg, "--bones", "8", "--no-progress").returncode == 0
-    run = _skingim("export", sg, "-o", tmp_path / "c.glb", "--target-error", "0.2", "--json")
-    assert run.returncode == 0, run.stderr
-    rep = json.loads(run.stdout)
-    assert rep["reference"] == "decoded .sgim" and rep["bound_reached"] and rep["max_error_pct"] <= 0.2
-    assert rep["bytes"] == (tmp_path / "c.glb").stat().st_size and rep["frames"] == 8
 
 
 # ------------------------------------------------------------------------------------------------

@@ -55,6 +55,14 @@ class Prepared:
     info: dict
     anim: object = None
     seconds: float = 0.0
+    fits: dict = dataclasses.field(default_factory=dict)  # (bound, count) -> (rig, errors)
+
+    def fit(self, bound, count):
+        """The morph fit for a bound and a count (`fit_morphs`), computed once per input."""
+        key = (bound, count)
+        if key not in self.fits:
+            self.fits[key] = fit_morphs(self.rig, self.P, bound, count)
+        return self.fits[key]
 
 
 def prepare(src, settings=None, progress=None) -> Prepared:
@@ -165,7 +173,7 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
     t0 = time.perf_counter() - prep.seconds
     src, rig, P, target, info, anim = prep.src, prep.rig, prep.P, prep.target, prep.info, prep.anim
     diags = frame_diagonals(P)
-    fitted, err = fit_morphs(rig, P, target, morph_targets)
+    fitted, err = prep.fit(target, morph_targets)
     plain_err = err
     out = Path(out)
     folder = out.parent if str(out.parent) else Path(".")
@@ -184,7 +192,7 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
                         break
                     # quantization's share: fit the morphs that much tighter and pack again
                     goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
-                    fitted, plain_err = fit_morphs(rig, P, goal, None)
+                    fitted, plain_err = prep.fit(goal, None)
                     _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
                 reached = err.max() <= target
                 if reached or force:

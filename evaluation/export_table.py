@@ -1,0 +1,232 @@
+"""The export table: `skingim export` on the shared data at one bound -> results/export.md (and JSON).
+
+    python evaluation/export_table.py [--bound 0.3] [--datasets horse_gallop ...] [--out results/export.md]
+        [--screenshot results/export_three.png]
+
+Per dataset: the bound asked, the largest vertex error the files reach (percent of each frame's bbox
+diagonal; the meshopt glb measured on the positions three.js computes from it, the usdc on
+UsdSkel's baked points), the morph targets, the bytes of the plain glb, the glb packed by gltfpack
+with EXT_meshopt_compression, the usdc, the `.sgim` of `skingim encode --target-error BOUND` and,
+for scale, Draco on every frame at the fewest quantization bits that keep the same bound. The
+screenshot is the meshopt glb of horse_gallop playing in player/three.html (three.js, headless
+Chromium).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "filters"))
+
+DATASETS = {
+    "horse_gallop": "horse_gallop/anim.npz",
+    "chicken_crossing": "chicken_crossing/anim.npz",
+    "elastic_cow": "elastic_cow/anim.npz",
+    "horse_collapse": "horse_collapse/anim.npz",
+    "cesiumman": "cesiumman/CesiumMan.glb",
+}
+
+
+def draco_at_bound(P: np.ndarray, F: np.ndarray, bound: float) -> dict:
+    """Per-frame Draco (level 10) at the fewest position bits (8..16) whose largest vertex error stays
+    within the bound in every frame."""
+    from skingim.export.rig import frame_diagonals
+
+    from evaluation.baselines.draco import draco_animation
+
+    d = frame_diagonals(P)
+    for bits in range(8, 17):
+        r = draco_animation(P, F, bits)
+        err = (100 * np.linalg.norm(r["decoded"] - P, axis=2).max(axis=1) / d).max()
+        if err <= bound:
+            return {"bits": bits, "bytes": r["total_bytes"], "max_error_pct": float(err)}
+    return {"bits": None, "bytes": None, "max_error_pct": None}
+
+
+def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
+    from skingim.codec.encoder import encode_animation
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_prepared, prepare
+    from skingim.export.compress import match_errors_pct, three_positions
+    from skingim.export.rig import frame_diagonals
+    from skingim.export.usd import usd_positions
+    from skingim.io import load_animation
+
+    t0 = time.perf_counter()
+    settings = EncodeSettings(target_error=bound)
+    prep = prepare(path, settings)
+    P = prep.P
+    d = frame_diagonals(P)
+    row = {"data": name, "frames": int(len(P)), "vertices": int(P.shape[1]), "bound_pct": bound}
+    plain = export_prepared(prep, folder / f"{name}.glb")
+    packed = export_prepared(prep, folder / f"{name}_meshopt.glb", compress="meshopt")
+    usd = export_prepared(prep, folder / f"{name}.usdc")
+    # the reported errors checked by the players' own evaluation
+    e_three = match_errors_pct(P, three_positions(str(folder / f"{name}_meshopt.glb")), d).max()
+    e_usd = (100 * np.linalg.norm(usd_positions(str(folder / f"{name}.usdc")) - P, axis=2).max(1) / d).max()
+    anim = load_animation(path)
+    sgim = folder / f"{name}.sgim"
+    enc = encode_animation(anim, sgim, settings)  # the encoder's defaults at the same bound
+    row.update({
+        "joints": plain["joints"], "morph_targets": packed["morph_targets"],
+        "max_error_glb_pct": plain["max_error_pct"], "max_error_meshopt_pct": packed["max_error_pct"],
+        "max_error_meshopt_three_pct": float(e_three), "max_error_usdc_pct": plain["max_error_pct"],
+        "max_error_usdc_usdskel_pct": float(e_usd),
+        "bound_reached": bool(plain["bound_reached"] and packed["bound_reached"] and usd["bound_reached"]),
+        "glb_bytes": plain["bytes"], "glb_meshopt_bytes": packed["bytes"], "usdc_bytes": usd["bytes"],
+        "sgim_bytes": int(enc["bytes_total"]), "sgim_rest_domain": enc["rest_domain"],
+        "gltfpack_buffers": packed.get("gltfpack", {}).get("gltfpack", {}),
+        "draco": draco_at_bound(P, anim.F, bound), "seconds": time.perf_counter() - t0,
+    })
+    row["meshopt_vs_sgim"] = row["glb_meshopt_bytes"] / row["sgim_bytes"]
+    return row
+
+
+def screenshot(glb: Path, png: Path, frame: int = 10) -> None:
+    """player/three.html playing the glb in headless Chromium (software WebGL) -> PNG."""
+    import base64
+    import functools
+    import http.server
+    import shutil
+    import threading
+
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    class H(http.server.SimpleHTTPRequestHandler):
+        extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map, ".js": "text/javascript"}
+
+        def translate_path(self, p):
+            p = p.split("?", 1)[0]
+            if p.startswith("/files/"):
+                return str(glb.parent / Path(p).name)
+            return super().translate_path(p)
+
+        def log_message(self, *a):
+            pass
+
+    handler = functools.partial(H, directory=str(ROOT / "player"))
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = shutil.which("chromium") or shutil.which("chromium-browser")
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=960,640",
+              "--hide-scrollbars"):
+        opts.add_argument(a)
+    drv = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    try:
+        drv.get(f"http://127.0.0.1:{srv.server_address[1]}/three.html?src=/files/{glb.name}&frame={frame}")
+        t0 = time.time()
+        while time.time() - t0 < 120 and drv.execute_script("return window.exportPage && exportPage.state") \
+                not in ("ready", "error"):
+            time.sleep(0.2)
+        state = drv.execute_script("return [exportPage.state, exportPage.error]")
+        if state[0] != "ready":
+            raise RuntimeError(f"three.html: {state}")
+        url = drv.execute_script("return exportPage.snapshot()")
+        png.write_bytes(base64.b64decode(url.split(",", 1)[1]))
+    finally:
+        drv.quit()
+        srv.shutdown()
+
+
+def provenance() -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                cwd=ROOT).stdout.strip()
+    except OSError:
+        commit = "?"
+    from importlib.metadata import version
+
+    return {"commit": commit, "python": platform.python_version(), "machine": platform.machine(),
+            "cpus": os.cpu_count(), "system": platform.platform(),
+            "usd_core": version("usd-core"), "pygltflib": version("pygltflib"),
+            "npm": json.loads((ROOT / "player" / "package.json").read_text())["devDependencies"]
+            | {"three": json.loads((ROOT / "player" / "package.json").read_text())["dependencies"]["three"]}}
+
+
+def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | None) -> None:
+    lines = [
+        "# `skingim export`: glTF 2.0 / UsdSkel at a stated bound",
+        "",
+        f"Measured by `{command}` at commit {prov['commit']} on {prov['system']} ({prov['cpus']} CPUs, "
+        f"Python {prov['python']}; usd-core {prov['usd_core']}, three {prov['npm']['three']}, gltfpack "
+        f"{prov['npm']['gltfpack']}, gltf-validator {prov['npm']['gltf-validator']}).",
+        "",
+        "Errors: the largest vertex error over all frames, percent of each frame's bbox diagonal (the "
+        "encoder's `--target-error`), against the input frames. *glb* is the plain export (its own float32 "
+        "values evaluated); *meshopt* is the glb packed by gltfpack (KHR_mesh_quantization + "
+        "EXT_meshopt_compression), its error measured on the positions three.js computes from it "
+        "(skinning and morph targets, `SkinnedMesh.getVertexPosition`), vertices matched after gltfpack's "
+        "reordering; *usdc* is checked on UsdSkel's own baked points. *.sgim* is `skingim encode "
+        "--target-error` with the encoder's defaults; Draco is every frame coded alone at the fewest "
+        "quantization bits that keep the bound.",
+        "",
+        "| data | frames x vertices | bound % | max error % glb / meshopt (three.js) / usdc (UsdSkel) "
+        "| joints | morph targets | glb bytes | glb meshopt bytes | usdc bytes | .sgim bytes "
+        "| meshopt / .sgim | Draco per frame bytes (bits) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        dr = r["draco"]
+        lines.append(
+            f"| {r['data']} | {r['frames']} x {r['vertices']} | {r['bound_pct']:g} | "
+            f"{r['max_error_glb_pct']:.3f} / {r['max_error_meshopt_three_pct']:.3f} / "
+            f"{r['max_error_usdc_usdskel_pct']:.3f} | {r['joints']} | {r['morph_targets']} | "
+            f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "
+            f"{r['meshopt_vs_sgim']:.2f}x | "
+            + (f"{dr['bytes']:,} ({dr['bits']})" if dr["bytes"] else "not reached") + " |")
+    lines += ["", "gltfpack's buffers of the meshopt glb (bytes):", "",
+              "| data | JSON | vertex | index | animation |", "|---|---|---|---|---|"]
+    for r in rows:
+        b = r["gltfpack_buffers"]
+        bb = b.get("buffers", {})
+        lines.append(f"| {r['data']} | {b.get('json', 0):,} | {bb.get('vertex', 0):,} | "
+                     f"{bb.get('index', 0):,} | {bb.get('animation', 0):,} |")
+    if png:
+        lines += ["", f"![the meshopt glb of horse_gallop in three.js]({png})", "",
+                  f"`{png}`: the meshopt glb of horse_gallop, frame 10, in player/three.html (three.js "
+                  "GLTFLoader with its meshopt decoder, headless Chromium, software WebGL)."]
+    out.write_text("\n".join(lines) + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bound", type=float, default=0.3)
+    ap.add_argument("--datasets", nargs="+", default=list(DATASETS))
+    ap.add_argument("--out", default=str(ROOT / "results" / "export.md"))
+    ap.add_argument("--screenshot", default=str(ROOT / "results" / "export_three.png"))
+    args = ap.parse_args(argv)
+    root = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp:
+        for name in args.datasets:
+            row = measure(name, root / DATASETS[name], args.bound, Path(tmp))
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+        png = None
+        if args.screenshot and "horse_gallop" in args.datasets:
+            screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
+            png = os.path.relpath(args.screenshot, Path(args.out).parent)
+    prov = provenance()
+    command = "python evaluation/export_table.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_markdown(rows, prov, Path(args.out), command.strip(), png)
+    Path(args.out).with_suffix(".json").write_text(json.dumps({"provenance": prov, "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

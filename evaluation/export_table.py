@@ -55,6 +55,13 @@ def draco_at_bound(P: np.ndarray, F: np.ndarray, bound: float) -> dict:
     return {"bits": None, "bytes": None, "max_error_pct": None}
 
 
+def validate(paths: list) -> list:
+    """The Khronos glTF-Validator's report of each file (player/tools/gltf_validate.cjs)."""
+    run = subprocess.run(["node", str(ROOT / "player" / "tools" / "gltf_validate.cjs"), *map(str, paths)],
+                         capture_output=True, text=True, check=True)
+    return [json.loads(line) for line in run.stdout.splitlines()]
+
+
 def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
     from skingim.codec.encoder import encode_animation
     from skingim.codec.settings import EncodeSettings
@@ -76,6 +83,7 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
     # the reported errors checked by the players' own evaluation
     e_three = match_errors_pct(P, three_positions(str(folder / f"{name}_meshopt.glb")), d).max()
     e_usd = (100 * np.linalg.norm(usd_positions(str(folder / f"{name}.usdc")) - P, axis=2).max(1) / d).max()
+    report = validate([folder / f"{name}.glb", folder / f"{name}_meshopt.glb"])
     anim = load_animation(path)
     sgim = folder / f"{name}.sgim"
     enc = encode_animation(anim, sgim, settings)  # the encoder's defaults at the same bound
@@ -89,6 +97,8 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
         "sgim_bytes": int(enc["bytes_total"]), "sgim_rest_domain": enc["rest_domain"],
         "gltfpack_buffers": packed.get("gltfpack", {}).get("gltfpack", {}),
         "draco": draco_at_bound(P, anim.F, bound), "seconds": time.perf_counter() - t0,
+        "validator": [{key: r[key] for key in ("errors", "warnings", "infos")}
+                      | {"codes": sorted({m["code"] for m in r["messages"]})} for r in report],
     })
     row["meshopt_vs_sgim"] = row["glb_meshopt_bytes"] / row["sgim_bytes"]
     return row
@@ -189,6 +199,12 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
             f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "
             f"{r['meshopt_vs_sgim']:.2f}x | "
             + (f"{dr['bytes']:,} ({dr['bits']})" if dr["bytes"] else "not reached") + " |")
+    lines += ["", "Khronos glTF-Validator (errors / warnings on the glb; the meshopt glb with its codes):",
+              ""]
+    for r in rows:
+        a, b = r["validator"]
+        lines.append(f"* {r['data']}: glb {a['errors']} / {a['warnings']}; meshopt {b['errors']} / "
+                     f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})")
     lines += ["", "gltfpack's buffers of the meshopt glb (bytes):", "",
               "| data | JSON | vertex | index | animation |", "|---|---|---|---|---|"]
     for r in rows:

@@ -467,8 +467,8 @@ def test_bad_inputs_one_line_nothing_left(tmp_path, datasets):
 @pytest.mark.slow
 @needs_npm
 def test_every_frame_of_horse_gallop_and_elastic_cow(tmp_path, datasets):
-    """All frames: the meshopt glb's positions as three.js computes them (node), and UsdSkel's, are
-    within the reported error of the input at every frame."""
+    """All frames: the glb's positions (plain, meshopt, quantized) as three.js computes them (node),
+    and UsdSkel's, are within the reported error of the input at every frame."""
     from skingim.codec.settings import EncodeSettings
     from skingim.export.api import export_prepared, prepare
     from skingim.export.compress import match_errors_pct, three_positions
@@ -479,7 +479,8 @@ def test_every_frame_of_horse_gallop_and_elastic_cow(tmp_path, datasets):
         clip = _clip(tmp_path, datasets, name, None)
         prep = prepare(clip, EncodeSettings(target_error=BOUND))
         d = frame_diagonals(prep.P)
-        for fname, kw in ((f"{name}.glb", {}), (f"{name}_m.glb", {"compress": "meshopt"})):
+        for fname, kw in ((f"{name}.glb", {}), (f"{name}_m.glb", {"compress": "meshopt"}),
+                          (f"{name}_q.glb", {"compress": "quantize"})):
             rep = export_prepared(prep, tmp_path / fname, **kw)
             assert rep["bound_reached"]
             Y = three_positions(str(tmp_path / fname))

@@ -39,22 +39,25 @@ def run(args) -> dict:
     from skingim.errors import SkingimError
     from skingim.export.api import export_animation, output_format
     from skingim.outputs import claim_file, install_signal_handlers
+    from skingim.progress import TqdmProgress
 
     output_format(args.output)
     settings = EncodeSettings.from_options(**{name: getattr(args, name) for name, _, _ in options()})
     settings.validate()
     install_signal_handlers()
     claim_file(args.output, inputs=[args.path, args.skeleton], force=args.force)
-    out = export_animation(args.path, args.output, settings, morph_targets=args.morph_targets,
-                           compress=args.compress, force=args.force)
+    bar = TqdmProgress("export")  # a bar only when stderr is a terminal
+    try:
+        out = export_animation(args.path, args.output, settings, morph_targets=args.morph_targets,
+                               compress=args.compress, force=args.force, progress=bar)
+    finally:
+        bar.close()
     if not out["bound_reached"]:
         if args.json:
             sys.stdout.write(json.dumps(out, separators=(",", ":"), default=_jsonable) + "\n")
         raise SkingimError(f"{args.path}: the bound {out['target_error_pct']:g} % is not reached "
                            f"({out['max_error_pct']:.4g} % with {out['morph_targets']} morph targets); "
                            f"{args.output} written anyway (--force)")
-    if not args.json:
+    if not args.json:  # the per-frame list is for --json
         out = {key: v for key, v in out.items() if key != "frame_errors_pct"}
-        sys.stderr.write(f"export: max error {out['max_error_pct']:.4g} % of the frame diagonal "
-                         f"(bound {out['target_error_pct']:g} %)\n")
     return out

@@ -77,9 +77,10 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
     P = prep.P
     d = frame_diagonals(P)
     row = {"data": name, "frames": int(len(P)), "vertices": int(P.shape[1]), "bound_pct": bound}
-    plain = export_prepared(prep, folder / f"{name}.glb")
-    packed = export_prepared(prep, folder / f"{name}_meshopt.glb", compress="meshopt")
-    usd = export_prepared(prep, folder / f"{name}.usdc")
+    # force: a bound not reached is a row of the table too (its column says so)
+    plain = export_prepared(prep, folder / f"{name}.glb", force=True)
+    packed = export_prepared(prep, folder / f"{name}_meshopt.glb", compress="meshopt", force=True)
+    usd = export_prepared(prep, folder / f"{name}.usdc", force=True)
     # the reported errors checked by the players' own evaluation
     e_three = match_errors_pct(P, three_positions(str(folder / f"{name}_meshopt.glb")), d).max()
     e_usd = (100 * np.linalg.norm(usd_positions(str(folder / f"{name}.usdc")) - P, axis=2).max(1) / d).max()
@@ -185,15 +186,17 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         "--target-error` with the encoder's defaults; Draco is every frame coded alone at the fewest "
         "quantization bits that keep the bound.",
         "",
-        "| data | frames x vertices | bound % | max error % glb / meshopt (three.js) / usdc (UsdSkel) "
-        "| joints | morph targets | glb bytes | glb meshopt bytes | usdc bytes | .sgim bytes "
+        "| data | frames x vertices | bound % | reached "
+        "| max error % glb / meshopt (three.js) / usdc (UsdSkel) | joints | morph targets | glb bytes "
+        "| glb meshopt bytes | usdc bytes | .sgim bytes "
         "| meshopt / .sgim | Draco per frame bytes (bits) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         dr = r["draco"]
         lines.append(
             f"| {r['data']} | {r['frames']} x {r['vertices']} | {r['bound_pct']:g} | "
+            f"{'yes' if r['bound_reached'] else 'no'} | "
             f"{r['max_error_glb_pct']:.3f} / {r['max_error_meshopt_three_pct']:.3f} / "
             f"{r['max_error_usdc_usdskel_pct']:.3f} | {r['joints']} | {r['morph_targets']} | "
             f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "

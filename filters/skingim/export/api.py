@@ -171,7 +171,7 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
     fmt = output_format(out)
     _check_options(out, morph_targets, compress)
     t0 = time.perf_counter() - prep.seconds
-    src, rig, P, target, info, anim = prep.src, prep.rig, prep.P, prep.target, prep.info, prep.anim
+    src, P, target, info, anim = prep.src, prep.P, prep.target, prep.info, prep.anim
     diags = frame_diagonals(P)
     fitted, err = prep.fit(target, morph_targets)
     plain_err = err

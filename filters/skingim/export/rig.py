@@ -33,7 +33,7 @@ __all__ = ["Rig", "MAX_MORPHS", "INFLUENCES", "rig_from_decoder", "blend", "bind
            "is_rotation"]
 
 INFLUENCES = 4  # JOINTS_0 / WEIGHTS_0: four influences a vertex
-MAX_MORPHS = 64  # the automatic search stops here (each target is 3n values in the file)
+MAX_MORPHS = 256  # the automatic search stops here (each target is 3n values in the file)
 
 
 @dataclass

@@ -237,8 +237,6 @@ def write_gltf(rig: Rig, fh, kind: str, attributes: dict | None = None) -> None:
     data = g.binary_blob()
     if kind == "gltf":
         g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
-        g.set_binary_blob(None) if hasattr(g, "set_binary_blob") else None
-        g._glb_data = None
         fh.write(g.gltf_to_json().encode("utf-8"))
         return
     js = g.gltf_to_json(separators=(",", ":")).encode("utf-8")

@@ -228,18 +228,25 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", nargs="+", default=list(DATASETS))
     ap.add_argument("--out", default=str(ROOT / "results" / "export.md"))
     ap.add_argument("--screenshot", default=str(ROOT / "results" / "export_three.png"))
+    ap.add_argument("--rows", help="render the table from these JSON lines (this script's stdout) "
+                    "instead of measuring")
     args = ap.parse_args(argv)
     root = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
     rows = []
-    with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp:
-        for name in args.datasets:
-            row = measure(name, root / DATASETS[name], args.bound, Path(tmp))
-            print(json.dumps(row), flush=True)
-            rows.append(row)
-        png = None
-        if args.screenshot and "horse_gallop" in args.datasets:
-            screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
+    png = None
+    if args.rows:
+        rows = [json.loads(line) for line in Path(args.rows).read_text().splitlines() if line.startswith("{")]
+        if Path(args.screenshot).is_file():
             png = os.path.relpath(args.screenshot, Path(args.out).parent)
+    else:
+        with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp:
+            for name in args.datasets:
+                row = measure(name, root / DATASETS[name], args.bound, Path(tmp))
+                print(json.dumps(row), flush=True)
+                rows.append(row)
+            if args.screenshot and "horse_gallop" in args.datasets:
+                screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
+                png = os.path.relpath(args.screenshot, Path(args.out).parent)
     prov = provenance()
     command = "python evaluation/export_table.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_markdown(rows, prov, Path(args.out), command.strip(), png)

@@ -31,7 +31,8 @@ __all__ = ["FORMATS", "Prepared", "prepare", "export_animation", "export_prepare
            "COMPRESS_TRIES"]
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".usda": "usda", ".usdc": "usdc", ".usdz": "usdz"}
-COMPRESS_TRIES = 4
+COMPRESS_TRIES = 4  # packings with tighter morph fits (after the position bits were raised)
+POSITION_BITS = (12, 14, 16)  # gltfpack -vp, tried in turn
 
 
 def output_format(path) -> str:
@@ -182,21 +183,34 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
         _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
         final = tmp
         if compress != "none":
-            with temp_file(folder, out.name, ".packed." + fmt) as packed:
-                goal = target
-                for _ in range(COMPRESS_TRIES):
-                    rep = gltfpack(final, packed, compress)
+            with temp_file(folder, out.name, ".packed." + fmt) as packed, \
+                    temp_file(folder, out.name, ".best." + fmt) as best_file:
+                goal, best, tries = target, None, 0
+                while True:
+                    # 12-bit positions first; morph targets share the position grid, so many of them
+                    # add up its rounding: 14 and 16 bits next, then tighter morphs at 16 bits
+                    vp = POSITION_BITS[min(tries, len(POSITION_BITS) - 1)]
+                    rep = gltfpack(final, packed, compress, ["-vp", str(vp)])
                     err = match_errors_pct(P, three_positions(packed), diags)
-                    compressed = {"gltfpack": rep.get("data", {}), "tries": _ + 1}
-                    if morph_targets is not None or err.max() <= target or fitted.n_morphs >= MAX_MORPHS:
+                    tries += 1
+                    if best is None or err.max() < best[0].max():
+                        shutil.copyfile(packed, best_file)
+                        info_vp = {"gltfpack": rep.get("data", {}), "position_bits": vp}
+                        best = (err, fitted, plain_err, info_vp)
+                    if err.max() <= target or tries >= COMPRESS_TRIES + len(POSITION_BITS) - 1:
                         break
-                    # quantization's share: fit the morphs that much tighter and pack again
-                    goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
-                    fitted, plain_err = prep.fit(goal, None)
-                    _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
+                    if tries >= len(POSITION_BITS):
+                        if morph_targets is not None or fitted.n_morphs >= MAX_MORPHS:
+                            break
+                        # quantization's share: fit the morphs that much tighter and pack again
+                        goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
+                        fitted, plain_err = prep.fit(goal, None)
+                        _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
+                err, fitted, plain_err, compressed = best
+                compressed["tries"] = tries
                 reached = err.max() <= target
                 if reached or force:
-                    shutil.copyfile(packed, tmp)
+                    shutil.copyfile(best_file, tmp)
         reached = bool(err.max() <= target) if target is not None else True
         if not reached and not force:
             raise SkingimError(f"{src}: the export reaches {err.max():.4g} % (frame {int(err.argmax())}) "

@@ -3,7 +3,8 @@ positions of a compressed file as three.js computes them (npm ``three``, its Mes
 
 ``quantize`` is KHR_mesh_quantization alone; ``meshopt`` adds EXT_meshopt_compression (``-cc -ce
 ext``). gltfpack is told not to resample the animation (``-af 0``: one keyframe per frame stays), to
-keep the joints' names (``-kn``) and to use 12-bit positions (``-vp 12``); it quantizes positions,
+keep the joints' names (``-kn``); the caller picks the position bits (``-vp``, `skingim.export.api`
+tries 12, 14, 16: morph targets share the position grid); it quantizes positions,
 morph targets, joints and morph weights
 (unsigned bytes: the rig's weights are already on that grid) and may reorder, merge or drop vertices
 and degenerate triangles, so its output is compared with the input vertex by vertex after a match
@@ -29,9 +30,6 @@ __all__ = ["COMPRESS", "node_modules", "gltfpack", "three_positions", "match_err
 
 COMPRESS = ("none", "quantize", "meshopt")
 PLAYER = Path(__file__).resolve().parents[3] / "player"
-# 12-bit positions (and morph targets, on the same grid): about 0.01 % of the diagonal, and some
-# 10 % fewer bytes than gltfpack's 14; the error is measured after packing either way
-GLTFPACK_OPTIONS = ["-vp", "12"]
 
 
 def node_modules() -> Path:
@@ -52,11 +50,12 @@ def _node() -> str:
 
 
 def gltfpack(src: str, dst: str, mode: str, extra: list | None = None) -> dict:
-    """Run gltfpack on an uncompressed export: mode "quantize" or "meshopt". Returns its report."""
+    """Run gltfpack on an uncompressed export: mode "quantize" or "meshopt", `extra` options (e.g.
+    ``["-vp", "14"]``). Returns its report."""
     if mode not in ("quantize", "meshopt"):
         raise SkingimError(f"compression must be one of {', '.join(COMPRESS)}, got {mode!r}")
     cli = node_modules() / "gltfpack" / "cli.js"
-    args = [_node(), str(cli), "-i", src, "-o", dst, "-af", "0", "-kn", *GLTFPACK_OPTIONS]
+    args = [_node(), str(cli), "-i", src, "-o", dst, "-af", "0", "-kn"]
     if mode == "meshopt":
         args += ["-cc", "-ce", "ext"]
     report = dst + ".report.json"

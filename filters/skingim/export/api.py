@@ -102,7 +102,18 @@ def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object]:
     folder = tempfile.mkdtemp(prefix=".skingim-export-")
     try:
         sgim = os.path.join(folder, "encoded.sgim")
-        summary = encode_animation(anim, sgim, s, progress=report)
+        try:
+            summary = encode_animation(anim, sgim, s, progress=report)
+        except SkingimError as exc:
+            # a skinned input (a glTF skin) whose mesh the vertex rest domain cannot code (Draco
+            # splits its vertices): its own skin is the rig, the morphs fit what it misses
+            if anim.skeleton is None or "rest domain 'vertices'" not in str(exc):
+                raise
+            from skingim.export.rig import rig_from_skeleton
+
+            P = np.asarray(anim.P, dtype=np.float64)
+            return rig_from_skeleton(anim), P, {"reference": "input", "sgim_bytes": None,
+                                                "rig": f"the input's own skin ({exc})"}, anim
         with Decoder(sgim) as dec:
             rig = rig_from_decoder(dec)
     finally:
@@ -110,7 +121,7 @@ def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object]:
     rig.name = anim.name or rig.name
     P = np.asarray(anim.P, dtype=np.float64)
     return rig, P, {"reference": "input", "sgim_bytes": int(summary["bytes_total"]),
-                    "skinning": summary["skinning"]}, anim
+                    "skinning": summary["skinning"], "rig": "the encoder's"}, anim
 
 
 def _write_plain(rig: Rig, fmt: str, path: str, attributes: dict) -> None:
@@ -224,6 +235,6 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
         "frame_errors_pct": [float(x) for x in err], "uncompressed_max_error_pct": float(plain_err.max()),
         "morph_targets": fitted.n_morphs, "joints": fitted.n_joints, "vertices": len(fitted.X),
         "faces": len(fitted.F), "frames": fitted.n_frames, "fps": fitted.fps, "bytes": out.stat().st_size,
-        "reference": info["reference"], "sgim_bytes": info["sgim_bytes"],
+        "reference": info["reference"], "sgim_bytes": info["sgim_bytes"], "rig": info.get("rig"),
         "seconds": time.perf_counter() - t0, **({"gltfpack": compressed} if compressed else {}),
     }

@@ -27,7 +27,8 @@ import numpy as np
 
 from skingim.errors import SkingimError
 
-__all__ = ["Rig", "MAX_MORPHS", "INFLUENCES", "rig_from_decoder", "blend", "bind_displacements",
+__all__ = ["Rig", "MAX_MORPHS", "INFLUENCES", "rig_from_decoder", "rig_from_skeleton", "blend",
+           "bind_displacements",
            "fit_morphs", "quantize_weights", "rig_positions", "frame_errors_pct", "frame_diagonals",
            "quats_from_matrices", "matrices_from_quats",
            "is_rotation"]
@@ -322,6 +323,28 @@ def rig_from_decoder(dec) -> Rig:
                joints=joints, weights=weights, R=np.concatenate(Rs)[:, :b], T=np.concatenate(Ts)[:, :b],
                names=_unique(names, b), fps=float(dec.fps), morphs=np.zeros((0, len(idx), 3)),
                coefs=np.zeros((sum(len(r) for r in Rs), 0)), name=str(m.source.get("name", "")))
+
+
+def rig_from_skeleton(anim) -> Rig:
+    """The rig of an animation that carries its own skin (`Animation.skeleton`, e.g. a glTF skin):
+    its rest pose, its 4 largest weights a vertex (renormalized) and its per-frame transforms."""
+    sk = anim.skeleton
+    W = np.asarray(sk.W, dtype=np.float64)
+    n, b = W.shape
+    joints = np.argsort(-W, axis=1, kind="stable")[:, :INFLUENCES]
+    if b < INFLUENCES:
+        joints = np.concatenate([joints, np.zeros((n, INFLUENCES - b), dtype=np.int64)], axis=1)
+    weights = np.take_along_axis(W, joints, axis=1) if b >= INFLUENCES else \
+        np.concatenate([W[np.arange(n)[:, None], joints[:, :b]], np.zeros((n, INFLUENCES - b))], axis=1)
+    weights = np.clip(weights, 0.0, None)
+    weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-300)
+    joints[weights == 0] = 0
+    k = anim.n_frames
+    return Rig(X=np.asarray(anim.rest_pose, dtype=np.float64), F=np.asarray(anim.F, dtype=np.int64),
+               joints=joints.astype(np.int64), weights=weights, R=np.asarray(sk.R, dtype=np.float64),
+               T=np.asarray(sk.T, dtype=np.float64), names=_unique(list(sk.names or []), b),
+               fps=float(anim.fps if anim.fps and anim.fps > 0 else 30.0), morphs=np.zeros((0, n, 3)),
+               coefs=np.zeros((k, 0)), name=anim.name)
 
 
 def _unique(names: list, b: int) -> list:

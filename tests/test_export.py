@@ -171,6 +171,23 @@ def test_no_morphs_when_the_skin_holds_and_count_zero():
     assert fitted.n_morphs == 0 and err.max() <= 50.0
 
 
+def test_rig_of_an_input_skin_needs_no_morphs():
+    """An input carrying its own skin (a glTF skin): `rig_from_skeleton` keeps its 4 influences and
+    transforms, and the skin alone reproduces the frames (no morph target needed)."""
+    from skingim.animation import Animation, Skeleton
+    from skingim.export.rig import fit_morphs, rig_from_skeleton
+
+    rig, P = _synthetic(morphs=0)
+    W = np.zeros((len(rig.X), 2))
+    np.put_along_axis(W, rig.joints[:, :2], rig.weights[:, :2], axis=1)
+    anim = Animation(P=P, F=rig.F, fps=30.0, name="tube", rest=rig.X,
+                     skeleton=Skeleton(R=rig.R, T=rig.T, W=W, names=["a", "b"]))
+    got = rig_from_skeleton(anim)
+    assert got.joints.shape == (len(rig.X), 4) and np.allclose(got.weights.sum(axis=1), 1.0)
+    fitted, err = fit_morphs(got, P, BOUND)  # only the byte weights' rounding is left
+    assert fitted.n_morphs == 0 and 0 < err.max() < BOUND / 3
+
+
 def test_weights_quantized_to_bytes_sum_to_255():
     from skingim.export.rig import quantize_weights
 

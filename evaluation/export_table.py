@@ -48,7 +48,10 @@ def draco_at_bound(P: np.ndarray, F: np.ndarray, bound: float) -> dict:
 
     d = frame_diagonals(P)
     for bits in range(8, 17):
-        r = draco_animation(P, F, bits)
+        try:
+            r = draco_animation(P, F, bits)
+        except ValueError as exc:  # Draco splits the vertices of some meshes (CesiumMan)
+            return {"bits": None, "bytes": None, "max_error_pct": None, "note": str(exc)}
         err = (100 * np.linalg.norm(r["decoded"] - P, axis=2).max(axis=1) / d).max()
         if err <= bound:
             return {"bits": bits, "bytes": r["total_bytes"], "max_error_pct": float(err)}
@@ -201,7 +204,8 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
             f"{r['max_error_usdc_usdskel_pct']:.3f} | {r['joints']} | {r['morph_targets']} | "
             f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "
             f"{r['meshopt_vs_sgim']:.2f}x | "
-            + (f"{dr['bytes']:,} ({dr['bits']})" if dr["bytes"] else "not reached") + " |")
+            + (f"{dr['bytes']:,} ({dr['bits']})" if dr["bytes"] else
+               "n/a (Draco splits vertices)" if dr.get("note") else "not reached") + " |")
     lines += ["", "Khronos glTF-Validator (errors / warnings on the glb; the meshopt glb with its codes):",
               ""]
     for r in rows:

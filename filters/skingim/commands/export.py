@@ -34,7 +34,6 @@ def register(sub) -> None:
 
 
 def run(args) -> dict:
-    from skingim.cli import _jsonable
     from skingim.codec.settings import EncodeSettings, options
     from skingim.errors import SkingimError
     from skingim.export.api import export_animation, output_format
@@ -54,7 +53,8 @@ def run(args) -> dict:
         bar.close()
     if not out["bound_reached"]:
         if args.json:
-            sys.stdout.write(json.dumps(out, separators=(",", ":"), default=_jsonable) + "\n")
+            # the report holds plain numbers and lists only (the CLI prints nothing after an error)
+            sys.stdout.write(json.dumps(out, separators=(",", ":")) + "\n")
         raise SkingimError(f"{args.path}: the bound {out['target_error_pct']:g} % is not reached "
                            f"({out['max_error_pct']:.4g} % with {out['morph_targets']} morph targets); "
                            f"{args.output} written anyway (--force)")

@@ -9,7 +9,8 @@ export SKINGIM_DATASETS ?= $(SHARED)
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
 # browser of the player tests, node for the player's pose decoder test (tests/test_poses.py) and the
-# X tools of the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
+# export (npm: Debian's own package when node came without it, see system-deps) and the X tools of
+# the GUI smoke test (xvfb-run, xauth, xdotool, xwininfo from x11-utils, xwd from x11-apps)
 APT_PACKAGES := python3-venv cmake ninja-build g++ qtbase5-dev libqt5opengl5-dev libeigen3-dev \
 	libglew-dev libgl-dev libglu1-mesa-dev xz-utils dpkg-dev chromium chromium-driver nodejs \
 	xvfb xauth xdotool x11-utils x11-apps
@@ -23,13 +24,19 @@ setup: system-deps
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[dev]'
 	$(VPY) -m pip install --quiet --no-deps $(BPY)
+	# three, gltf-validator, gltfpack and meshoptimizer for `skingim export`, the gltfpack baseline and
+	# their tests (player/package-lock.json; the npm of a node that bundles it, e.g. NodeSource's, else
+	# Debian's package npm)
+	npm ci --prefix player --no-audit --no-fund --loglevel=error
 	@echo "make setup: done. The MeshLab plugin (for MeshLab and the pymeshlab filters ms.apply_skingim_*) is built apart: run 'make plugin' (make test does)"
 
 # installs the Debian packages when run as root on a Debian-like machine; says what to install otherwise
 system-deps:
 	@if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 	  apt-get -o DPkg::Lock::Timeout=600 update -qq && DEBIAN_FRONTEND=noninteractive \
-	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq $(APT_PACKAGES) >/dev/null; \
+	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq $(APT_PACKAGES) >/dev/null && \
+	  { command -v npm >/dev/null 2>&1 || DEBIAN_FRONTEND=noninteractive \
+	    apt-get -o DPkg::Lock::Timeout=600 install -y -qq npm >/dev/null; }; \
 	else echo "make setup: install these Debian packages first if missing: $(APT_PACKAGES)"; fi
 
 # the MeshLab plugin in both flavours: plugins/build/libfilter_skingim_double.so (MeshLab 2025.07d,

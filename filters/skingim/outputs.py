@@ -40,7 +40,8 @@ from pathlib import Path
 from skingim.errors import SkingimError
 
 __all__ = ["TEMP_PREFIX", "claim_file", "atomic_file", "temp_file", "claim_frame_folder", "FrameFolder",
-           "install_signal_handlers", "sweep", "temp_prefix", "apply_umask", "is_our_frame", "is_temp"]
+           "install_signal_handlers", "sweep", "temp_prefix", "apply_umask", "is_our_frame", "is_temp",
+           "check_not_input"]
 
 TEMP_PREFIX = ".skingim-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
@@ -87,7 +88,7 @@ def _relation(out: Path, inp: Path) -> str | None:
     return None
 
 
-def _check_not_input(path: Path, inputs: Iterable) -> None:
+def check_not_input(path: Path, inputs: Iterable) -> None:
     for inp in inputs:
         if inp is None:
             continue
@@ -129,7 +130,7 @@ def claim_file(path, inputs: Iterable = (), force: bool = False, create: bool = 
     p = Path(os.fspath(path)).expanduser()
     if p.is_dir():
         raise SkingimError(f"{p}: is a folder; give a file name")
-    _check_not_input(p, inputs)
+    check_not_input(p, inputs)
     if p.exists() or p.is_symlink():
         if not force:
             raise SkingimError(f"{p}: exists; use --force to replace it")
@@ -194,7 +195,7 @@ def claim_frame_folder(path, inputs: Iterable = (), ours=is_our_frame, what: str
     entry is refused (`what` names them in the message). Missing folders are made by the writer.
     """
     p = Path(os.fspath(path)).expanduser()
-    _check_not_input(p, inputs)
+    check_not_input(p, inputs)
     if p.exists() or p.is_symlink():
         if not p.is_dir():
             raise SkingimError(f"{p}: exists and is not a folder; this output is a folder")

@@ -154,6 +154,9 @@ def run(args) -> dict:
 
     install_signal_handlers()
     fmt = args.format or ("npz" if str(args.output).endswith(".npz") else "ply")
+    from skingim.outputs import check_not_input
+
+    check_not_input(Path(args.output), [args.input])  # "would overwrite the input" comes first
     check_output_name(args.output, fmt)
     if fmt == "npz":
         out = claim_file(args.output, inputs=[args.input], force=args.force, create=False)

@@ -174,8 +174,10 @@ def serve(path, port: int = 0, host: str = "127.0.0.1", rate: float | None = Non
         raise SkingimError(f"{path}: no such file")
     from skingim.container import MAGIC
 
+    # the player plays only .sgim: an input of another kind (an .npz, a mesh) is refused here; a file
+    # named .sgim is served as it is, and the player names what is wrong with it
     with open(media, "rb") as fh:
-        if fh.read(len(MAGIC)) != MAGIC:  # the player only plays .sgim: say so now, not in the browser
+        if fh.read(len(MAGIC)) != MAGIC and media.suffix.lower() != ".sgim":
             raise SkingimError(f"{path}: not a .sgim file (the player plays only .sgim; make one with "
                                f"`skingim encode {path} -o OUT.sgim`)")
     if rate is not None and not rate > 0:

@@ -392,16 +392,15 @@ def _rgba(data: bytes) -> np.ndarray | None:
 def _layer_surface(sf) -> tuple[np.ndarray | None, tuple[str, bytes] | None]:
     """The UV set 0 and the base colour texture of the first textured material of a decoded surface
     (a MeshLab layer holds one texture per vertex UV here)."""
+    from skingim.codec.surface import base_color_image, image_file_name
+
     if sf is None or not sf.uv:
         return None, None
     for mat in sf.materials:
-        tex = mat.get("pbrMetallicRoughness", {}).get("baseColorTexture", {}).get("index")
-        if tex is not None and 0 <= tex < len(sf.textures):
-            src = sf.textures[tex].get("source")
-            if src is not None and 0 <= src < len(sf.images):
-                mime, data = sf.images[src]
-                ext = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp"}.get(mime, "bin")
-                return sf.uv[0], (f"texture_{src}.{ext}", bytes(data))
+        src = base_color_image(sf, mat)
+        if src is not None:
+            mime, data = sf.images[src]
+            return sf.uv[0], (image_file_name(src, mime), bytes(data))
     return sf.uv[0], None
 
 

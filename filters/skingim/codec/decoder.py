@@ -48,7 +48,7 @@ from skingim.codec.manifest import Manifest, segment_member
 from skingim.codec.maps import decode_map
 from skingim.codec.mask import decode_mask
 from skingim.codec.poses import decode_poses
-from skingim.codec.rest_mesh import decode_mesh_attributes, decode_rest_mesh
+from skingim.codec.rest_mesh import decode_rest_mesh_attributes
 from skingim.codec.scales import decode_scales
 from skingim.codec.seam import decode_seam
 from skingim.codec.surface import decode_materials, decode_uv_sets, skinned_normals, vertex_normals
@@ -114,12 +114,11 @@ class Decoder:
         on the input's vertices and there is no vertex map."""
         o = m.original
         n, b = o.vertices, m.skeleton.bones
-        mesh = self.reader.read("mesh")
-        X, self.faces, order = decode_rest_mesh(mesh, n, o.faces, o.mesh)
+        X, self.faces, order, att = decode_rest_mesh_attributes(self.reader.read("mesh"), n, o.faces, o.mesh)
         idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order,
                                        o.weights, self.faces)
         self.influences = (idx, w)
-        self.surface = self._surface(o, mesh, order, X) if o.surface else None
+        self.surface = self._surface(o, att, order, X) if o.surface else None
         C = None
         if m.skinning == "orcs":
             if m.centers == "texture":
@@ -140,10 +139,10 @@ class Decoder:
         self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
         self.n_vertices = n
 
-    def _surface(self, o, mesh: bytes, order, X) -> Surface:
-        """The UVs, rest normals, colours and materials of the file (`skingim.codec.surface`)."""
+    def _surface(self, o, att: dict, order, X) -> Surface:
+        """The UVs, rest normals, colours and materials of the file (`skingim.codec.surface`), `att`
+        the mesh member's attributes."""
         sf = o.surface
-        att = decode_mesh_attributes(mesh, o.vertices, o.faces, o.mesh)
         uv = [att["uv"]] if sf["uv_sets"] >= 1 else []
         if sf["uv_sets"] > 1:
             uv += decode_uv_sets(self.reader.read("uv_sets"), o.vertices, sf["uv_ranges"], order,

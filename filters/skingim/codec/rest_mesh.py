@@ -47,7 +47,8 @@ from skingim.codec.faces import canonical_faces, draco_decode_whole
 from skingim.codec.packing import pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["encode_rest_mesh", "decode_rest_mesh", "decode_mesh_attributes", "draco_attributes",
+__all__ = ["encode_rest_mesh", "decode_rest_mesh", "decode_rest_mesh_attributes",
+           "decode_mesh_attributes", "draco_attributes",
            "MESH_COMPRESSION_LEVEL", "MESH_LAYOUTS", "DRACO_ORDER",
            "varints", "from_varints"]
 
@@ -198,13 +199,18 @@ def decode_rest_mesh(data: bytes, n: int, m: int,
                      layout: str = DRACO_INDEX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of `encode_rest_mesh` -> (rest (n,3) float64 in input order, faces (m,3) int64
     canonical, order (n,) int64 the traversal order); `layout` the manifest's ``original.mesh``."""
-    rest, faces, idx, _ = _decode(data, n, m, layout)
-    return rest, faces, _traversal(idx)
+    return decode_rest_mesh_attributes(data, n, m, layout)[:3]
+
+
+def decode_rest_mesh_attributes(data: bytes, n: int, m: int, layout: str = DRACO_INDEX):
+    """`decode_rest_mesh` plus the surface attributes the mesh member carries ({"uv" (n,2),
+    "normals" (n,3) unit, "colors" (n,4)}, each where present, in input order), from one decode."""
+    rest, faces, idx, att = _decode(data, n, m, layout)
+    return rest, faces, _traversal(idx), att
 
 
 def decode_mesh_attributes(data: bytes, n: int, m: int, layout: str = DRACO_INDEX) -> dict:
-    """The surface attributes the mesh member carries ({"uv" (n,2), "normals" (n,3) unit, "colors"
-    (n,4)}, each where present), in input order."""
+    """The surface attributes alone (`decode_rest_mesh_attributes`)."""
     return _decode(data, n, m, layout)[3]
 
 

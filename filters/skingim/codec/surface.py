@@ -43,12 +43,28 @@ from skingim.codec.packing import (
 )
 from skingim.errors import FormatError
 
-__all__ = ["NORMAL_RULES", "vertex_normals", "choose_normals", "skinned_normals", "encode_uv_sets",
+__all__ = ["NORMAL_RULES", "IMAGE_SUFFIX", "image_file_name", "base_color_image",
+           "vertex_normals", "choose_normals", "skinned_normals", "encode_uv_sets",
            "decode_uv_sets", "encode_materials", "decode_materials", "angle_degrees"]
 
 NORMAL_RULES = ("faces", "welded")
+IMAGE_SUFFIX = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp", "image/ktx2": "ktx2"}
 NORMAL_BITS = tuple(range(6, 17))  # Draco's octahedral bits tried, fewest first
 MAX_MATERIALS_JSON = 1 << 24
+
+
+def image_file_name(i: int, mime: str) -> str:
+    """The file name image i of a surface gets beside decoded frames or in a MeshLab layer."""
+    return f"texture_{i}.{IMAGE_SUFFIX.get(mime, 'bin')}"
+
+
+def base_color_image(sf: Surface, material: dict) -> int | None:
+    """The index into `sf.images` of a glTF material's base colour texture, or None."""
+    tex = material.get("pbrMetallicRoughness", {}).get("baseColorTexture", {}).get("index")
+    if tex is None or not 0 <= tex < len(sf.textures):
+        return None
+    src = sf.textures[tex].get("source")
+    return src if src is not None and 0 <= src < len(sf.images) else None
 
 
 def vertex_normals(X: np.ndarray, F: np.ndarray, rule: str, rest: np.ndarray | None = None) -> np.ndarray:

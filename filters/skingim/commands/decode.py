@@ -78,13 +78,12 @@ def finite_frames(frames):
         yield V
 
 
-_IMAGE_SUFFIX = {"image/png": "png", "image/jpeg": "jpg", "image/webp": "webp", "image/ktx2": "ktx2"}
-
-
 def _surface_files(sf) -> tuple[dict, list, str | None]:
     """The files beside textured frames: ({name: bytes} of materials.mtl and the images, material
     names, the first image's file name)."""
-    images = [f"texture_{i}.{_IMAGE_SUFFIX.get(mime, 'bin')}" for i, (mime, _) in enumerate(sf.images)]
+    from skingim.codec.surface import base_color_image, image_file_name
+
+    images = [image_file_name(i, mime) for i, (mime, _) in enumerate(sf.images)]
     files = {name: data for name, (_, data) in zip(images, sf.images, strict=True)}
     names, mtl = [], []
     for i, mat in enumerate(sf.materials):
@@ -93,11 +92,9 @@ def _surface_files(sf) -> tuple[dict, list, str | None]:
         pbr = mat.get("pbrMetallicRoughness", {})
         r, g, b, a = (list(pbr.get("baseColorFactor", [1, 1, 1, 1])) + [1, 1, 1, 1])[:4]
         mtl.append(f"newmtl {name}\nKd {r:.6g} {g:.6g} {b:.6g}\nd {a:.6g}\n")
-        tex = pbr.get("baseColorTexture", {}).get("index")
-        if tex is not None and 0 <= tex < len(sf.textures):
-            src = sf.textures[tex].get("source")
-            if src is not None and 0 <= src < len(images):
-                mtl.append(f"map_Kd {images[src]}\n")
+        src = base_color_image(sf, mat)
+        if src is not None:
+            mtl.append(f"map_Kd {images[src]}\n")
     if names:
         files["materials.mtl"] = "".join(mtl).encode("ascii")
     return files, names, images[0] if images else None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import urllib.request
 from pathlib import Path
 
@@ -16,8 +15,10 @@ MANIFEST = HERE / "manifest.json"
 
 
 def shared_root() -> Path:
-    """The shared datasets folder: env SKINGIM_DATASETS, default ``<repo>/../shared/datasets``."""
-    return Path(os.environ.get("SKINGIM_DATASETS", REPO_ROOT.parent / "shared" / "datasets"))
+    """The shared datasets folder (`skingim.datasets.datasets_dir`: env SKINGIM_DATASETS)."""
+    from skingim.datasets import datasets_dir
+
+    return datasets_dir()
 
 
 def sha256(path: Path, chunk: int = 1 << 20) -> str:

@@ -16,18 +16,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 import time
 from pathlib import Path
 
+from skingim.codec.decoder import Decoder
+from skingim.codec.encoder import encode_animation
 from skingim.commands.eval import evaluate
-from skingim.decoder import Decoder
-from skingim.encoder import encode_animation
+from skingim.datasets import datasets_dir
 from skingim.io import load_animation
 
 ROOT = Path(__file__).resolve().parent.parent
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+DATASETS = datasets_dir()
 
 TARGETS = {
     "horse_gallop": {"bpvf": 2.0, "max": 0.30, "mean": 0.05},

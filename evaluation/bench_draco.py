@@ -23,6 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from skingim.datasets import datasets_dir  # noqa: E402
+
 from evaluation.baselines.draco import draco_animation  # noqa: E402
 from evaluation.metrics import evaluate  # noqa: E402
 
@@ -36,7 +38,7 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", nargs="+", default=DEFAULT)
     ap.add_argument("--hd-frames", type=int, default=12, help="frames for Hausdorff (0 all, -1 none)")
     args = ap.parse_args(argv)
-    root = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+    root = datasets_dir()
     from importlib.metadata import version
 
 

@@ -13,9 +13,10 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+DATASETS = datasets_dir()
 
 
 def run(name, V, F, width, repeats=2):

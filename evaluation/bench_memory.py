@@ -35,9 +35,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 
 ROOT = Path(__file__).resolve().parent.parent
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+DATASETS = datasets_dir()
 
 _CHILD = r"""
 import json, resource, sys, time
@@ -58,13 +59,13 @@ def peak_mb():
 
 t = time.perf_counter()
 if mode == "encode":
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation
     s = encode_animation(load_animation(src, lazy=True), out, **json.loads(sys.argv[4]))
     extra = {"bpvf_total": s["bpvf_total"], "seconds_static": s["seconds_static"],
              "bytes_total": s["bytes_total"], "quality": s["quality"], "dt": s["dt"]}
 elif mode == "seek":
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     a, b = json.loads(sys.argv[4])["frames"]
     with Decoder(out) as d:
         n = sum(1 for _ in d.frames(a, b))
@@ -72,7 +73,7 @@ elif mode == "seek":
                  "bytes_rest": d.reader.section_sizes()["rest"],
                  "bytes_segment_max": max(sg.size for sg in d.reader.segments)}
 else:
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     with Decoder(out) as d:
         n = sum(1 for _ in d.frames())
     extra = {"frames_decoded": n}

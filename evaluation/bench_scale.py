@@ -41,10 +41,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+DATASETS = datasets_dir()
 STAGES = ("decomposition", "geometry_image", "vertex_map", "skinning_maps", "rest_members")
 REST_DOMAINS = ("auto", "vertices", "gim")
 # (module, attribute) of the calls the timeline records
@@ -108,7 +109,7 @@ def child(level: int, frames: int | None, out_dir: Path, rest_domain: str = "aut
     del data
     events, results = [], {}
     _hook(events, results)
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
 
     path = out_dir / f"scale_{level}.sgim"
     t0, c0 = time.perf_counter(), time.process_time()
@@ -126,7 +127,7 @@ def child(level: int, frames: int | None, out_dir: Path, rest_domain: str = "aut
     P = np.asarray(anim.P, dtype=np.float64)
     dec_err = decomposition_errors(P, lbs(P[0], skel.W, skel.R, skel.T))
     fit = results["original_vertex_map"][2] if "original_vertex_map" in results else None
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
 
     vmax, vmean = [], []
     with Decoder(path) as d:

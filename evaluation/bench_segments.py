@@ -19,14 +19,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "filters"))
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+from skingim.datasets import datasets_dir  # noqa: E402
+
+DATASETS = datasets_dir()
 
 
 def run(name: str, seconds: list[float], tmp: Path) -> list[dict]:

@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 from scipy.cluster.vq import kmeans2
+from skingim.datasets import datasets_dir
 from skingim.skinning import lbs, orcs_centers, prune_weights, quat_to_matrix, skin_sparse, sparse_to_dense
 
 ROOT = Path(__file__).resolve().parent.parent
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+DATASETS = datasets_dir()
 
 
 def best_of(fn, repeat):

@@ -21,10 +21,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 from skingim.video import available_codecs, decode_video, encode_video, fill_invalid
 
 ROOT = Path(__file__).resolve().parents[1]
-DATASETS = Path(os.environ.get("SKINGIM_DATASETS", ROOT / ".." / "shared" / "datasets"))
+DATASETS = datasets_dir()
 
 
 def dt_sequence(size: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:

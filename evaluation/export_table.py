@@ -234,8 +234,10 @@ def main(argv=None) -> int:
     ap.add_argument("--screenshot", default=str(ROOT / "results" / "export_three.png"))
     ap.add_argument("--rows", help="render the table from these JSON lines (this script's stdout) "
                     "instead of measuring")
+    from skingim.datasets import datasets_dir
+
     args = ap.parse_args(argv)
-    root = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
+    root = datasets_dir()
     rows = []
     png = None
     if args.rows:

@@ -1,7 +1,7 @@
 """CI metric regression: a small, fast subset of the codec's rate and error against a committed baseline.
 
 Each subset encodes the first frames of one shared animation with the codec's current defaults
-(`skingim.encoder.encode_animation`, only the width fixed), decodes it and measures:
+(`skingim.codec.encoder.encode_animation`, only the width fixed), decodes it and measures:
 
 * ``bpvf_total`` and ``bpvf_stream`` (bits per input vertex per frame, everything / stream only);
 * ``hd_mean_pct`` and ``hd_max_pct``: symmetric Hausdorff distance (`skingim.metrics`), percent of
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import sys
 import tempfile
@@ -33,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 BASELINE = Path(__file__).resolve().parent / "metrics_baseline.json"
@@ -52,16 +52,12 @@ TOLERANCES: dict[str, tuple[float, float]] = {
 }
 
 
-def datasets_dir() -> Path:
-    """The shared datasets: env SKINGIM_DATASETS, default ../shared/datasets from the repo root."""
-    return Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
-
 
 def run_subset(name: str, spec: dict | None = None) -> dict:
     """Encode, decode and measure one subset; returns the metrics (and seconds, not compared)."""
     from skingim.animation import Animation
-    from skingim.decoder import Decoder
-    from skingim.encoder import encode_animation
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation
     from skingim.metrics import HausdorffEvaluator
 

@@ -20,10 +20,10 @@ Measurement (the same for every method; `skingim.metrics` definitions):
   at `HD_SAMPLE_CAP` for the big reconstructions of wide geometry images;
 * same-connectivity methods also give the corresponding-vertex errors and KG over all frames.
 
-Our codec runs through its public API (`skingim.encoder.encode_animation`, defaults unless a job
+Our codec runs through its public API (`skingim.codec.encoder.encode_animation`, defaults unless a job
 sets width, codec, quality, connectivity or the correction threshold). The skeleton comes from
 `skingim.decompose.decompose` with the parameters the encoder itself uses for its internal
-decomposition (`DEFAULTS["bones"]` bones, 10 iterations), computed once per dataset and passed as
+decomposition (`EncodeSettings().bones` bones, 10 iterations), computed once per dataset and passed as
 ``skeleton=`` with ``skinning="lbs"`` (what the encoder picks for its own decomposition) so that
 the widths and qualities of one dataset share it (its bytes are in every stream; only its
 computing time is shared).
@@ -47,6 +47,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+from skingim.datasets import datasets_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
@@ -110,10 +111,6 @@ DEPS = {
     "scene": ("codec", "metrics"),
     "gltfpack": ("gltfpack", "metrics"),
 }
-
-
-def datasets_dir() -> Path:
-    return Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
 
 
 _SHA: dict = {}
@@ -280,11 +277,11 @@ def same_connectivity_row(anim, decoded: np.ndarray, total_bytes: float, ids) ->
 # jobs (each returns a picklable dict; `cached` adds "seconds")
 
 def job_decomp(dataset: str, frames: int | None = None, bones: int | None = None) -> dict:
+    from skingim.codec.settings import EncodeSettings
     from skingim.decompose import DecomposeParams, decompose
-    from skingim.encoder import DEFAULTS
 
     a = load(dataset, frames)
-    b = int(bones or DEFAULTS["bones"])
+    b = int(bones or EncodeSettings().bones)
     d = decompose(a.P, a.F, DecomposeParams(bones=min(b, a.n_vertices), iterations=10), rest=a.rest)
     return {"decomposition": d, "metrics": d.metrics()}
 
@@ -293,9 +290,9 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
              quality: int | None = None, connectivity: str = "gim", corrections: bool = True,
              all_frames: bool = False, skinning_only: bool = False, keep_frame: int | None = None,
              target_error: float | None = None, bones: int | None = None, dt: str | None = None) -> dict:
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import encode_animation
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
-    from skingim.encoder import encode_animation
     from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     a = load(dataset, frames)
@@ -367,8 +364,8 @@ def job_scene(dataset: str, source: str, skeleton: str | None = None, frames: in
     pose, the poses fitted to the frames) or the encoder's own decomposition; measured against that
     same reading of the source (its frames, coordinates and rate)."""
     from skingim.animation import Animation
-    from skingim.decoder import Decoder
-    from skingim.encoder import encode_animation
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation
     from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
@@ -608,7 +605,7 @@ def main(argv=None) -> int:
     # code even when files change during the run
     import importlib
 
-    for mod in ("skingim.encoder", "skingim.decoder", "skingim.decompose", "skingim.metrics",
+    for mod in ("skingim.codec.encoder", "skingim.codec.decoder", "skingim.decompose", "skingim.metrics",
                 "skingim.video", "skingim.gim", "evaluation.baselines.draco", "evaluation.baselines.sma",
                 "evaluation.baselines.skin_residual", "evaluation.baselines.pca"):
         importlib.import_module(mod)

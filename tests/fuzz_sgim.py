@@ -48,7 +48,7 @@ def build_corpus(folder: Path) -> list[Path]:
     """Small valid streams, one per (codec, connectivity) of `SEEDS`, written into `folder`
     ("vertices": connectivity "original" with the rest package on the vertices, no video)."""
     from skingim.animation import Animation, Skeleton
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
     from skingim.video import available_codecs
 
     from datasets_scripts import synthetic as S
@@ -86,7 +86,7 @@ def _decode_exit(path: Path, work: Path, target: str) -> int:
     with contextlib.redirect_stderr(io.StringIO()) as err, contextlib.redirect_stdout(io.StringIO()), \
             warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # a warning would be a second stderr line, every time
-        # hidden by Python's default filters (the CLI never prints them); skingim.decoder.Decoder
+        # hidden by Python's default filters (the CLI never prints them); skingim.codec.decoder.Decoder
         # does not close its reader when its constructor raises: a merge follow-up
         warnings.filterwarnings("ignore", category=ResourceWarning)
         code = main(["decode", str(path), "-o", str(out), "--force"])

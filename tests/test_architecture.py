@@ -97,7 +97,7 @@ def _cycles() -> set[frozenset]:
 
 
 def test_the_graph_sees_function_level_imports():
-    assert "skingim.codec.encoder" in GRAPH["skingim.encoder"]
+    assert "skingim.codec.encoder" in GRAPH["skingim.commands.eval"]  # imported inside a function
     assert "skingim.skinning.orcs" in GRAPH["skingim.codec.decoder"]  # imported inside a method
 
 
@@ -179,8 +179,11 @@ def test_every_encoder_option_is_declared_once():
 
 
 def test_the_datasets_path_has_one_home():
-    """tests/, the codec and the golden script ask `skingim.datasets` where the shared data is."""
+    """tests/, the package, evaluation/ and datasets_scripts/ ask `skingim.datasets` where the shared
+    data is (the environment variable is read there only)."""
     needle = "shared" + '" / "datasets'
-    for path in [*PKG.rglob("*.py"), *(REPO_ROOT / "tests").rglob("*.py")]:
-        if path.name != "datasets.py":
-            assert needle not in path.read_text(encoding="utf-8"), path
+    trees = [PKG, *(REPO_ROOT / d for d in ("tests", "evaluation", "datasets_scripts"))]
+    for path in (p for tree in trees for p in tree.rglob("*.py")):
+        if path != PKG / "datasets.py":
+            text = path.read_text(encoding="utf-8")
+            assert needle not in text and "SKINGIM" + "_DATASETS\"" not in text, path

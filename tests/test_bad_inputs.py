@@ -9,7 +9,6 @@ import hashlib
 import io
 import json
 import struct
-import sys
 import tarfile
 import zlib
 from pathlib import Path
@@ -18,14 +17,10 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
+from skingim.codec.encoder import encode_animation
 from skingim.container import ContainerReader, ContainerWriter
-from skingim.encoder import encode_animation
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 
 def snapshot(folder: Path) -> dict:

@@ -80,7 +80,7 @@ def test_dask_cluster_four_inputs_one_malformed_then_rerun(corpus, tmp_path, cap
         assert lines == res["results"]
         assert float(table[0]["bpvf_total"]) == pytest.approx(lines[0]["bpvf_total"])
         # the decoded file is the clip it came from
-        from skingim.decoder import Decoder
+        from skingim.codec.decoder import Decoder
 
         with Decoder(out / "bone_a.sgim") as d:
             assert d.n_frames == 8

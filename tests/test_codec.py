@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,11 +18,7 @@ from skingim.metrics import HausdorffEvaluator
 from skingim.skinning.quaternion import quat_to_matrix
 from skingim.topology import mesh_topology
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 ENCODE_KEYS = ["frames", "vertices", "width", "height", "bones", "codec", "bytes_rest", "bytes_stream",
                "bytes_per_frame_stream", "bpvf_total", "bpvf_stream", "ratio_rest_vs_ply",

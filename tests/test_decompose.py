@@ -214,10 +214,6 @@ def test_sampled_fit_matches_full_fit_on_a_skinned_snake():
     """A mesh above max_fit_vertices is fitted on a vertex sample and then on every vertex: on a
     skinned snake (ground-truth LBS with 6 bones plus a small wobble) its error stays within 15 %
     of the full fit's, and every vertex gets convex weights."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from datasets_scripts.synthetic import snake
 
     d = snake(n_vertices=3000, frames=20, bones=6)

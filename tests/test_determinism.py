@@ -23,7 +23,7 @@ import sys
 import numpy as np
 import pymeshlab
 from skingim.animation import Animation
-from skingim.encoder import encode_animation
+from skingim.codec.encoder import encode_animation
 
 ms = pymeshlab.MeshSet()
 ms.create_sphere(subdiv=2)  # 162 vertices

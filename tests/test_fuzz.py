@@ -4,12 +4,8 @@ longer. SKINGIM_FUZZ_SECONDS sets the budget (default 60 s)."""
 from __future__ import annotations
 
 import os
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import fuzz_sgim  # noqa: E402
+from tests import fuzz_sgim
 
 
 def test_fuzz_reader_and_decoder(tmp_path):

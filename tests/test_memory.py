@@ -4,7 +4,6 @@ codes frames from a generator; `FrameSource` reads what an array would hold."""
 
 from __future__ import annotations
 
-import sys
 import tracemalloc
 from pathlib import Path
 
@@ -16,11 +15,7 @@ from skingim.errors import SkingimError
 from skingim.io import load_animation, save_animation
 from skingim.io.frames import FrameSource, frame_bounds
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 OPTS = dict(width=32, bones=3, decompose_frames=12, codec="vp9", segment_seconds=0.5, dt="on",
             max_texel_error=0.5)

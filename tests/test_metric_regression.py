@@ -8,15 +8,10 @@ diff shows in review). About 35 s of CPU (horse_gallop frames 0-12 at W=64, elas
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from evaluation import regression  # noqa: E402
+from evaluation import regression
 
 
 def test_baseline_file_matches_subsets():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +9,6 @@ import pytest
 from skingim import metrics as M
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:  # datasets_scripts/ and evaluation/ live at the repo root
-    sys.path.insert(0, str(REPO_ROOT))
 
 
 def unit_cube() -> tuple[np.ndarray, np.ndarray]:

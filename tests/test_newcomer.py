@@ -31,12 +31,10 @@ from skingim.codec.settings import MIN_TARGET_ERROR, SECTIONS, EncodeSettings, o
 from skingim.errors import SkingimError
 from skingim.metrics import max_vertex_error_pct
 
+from datasets_scripts import synthetic as S
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = REPO_ROOT / "tests" / "data" / "golden"
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
 
 
 def _one_error_line(capsys, command: str) -> str:

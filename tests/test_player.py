@@ -7,7 +7,7 @@ through the vertex map), and, beyond the defaults, DT video on with ORCS and DQS
 the vertex domain and a tighter bound there (9-bit weights), so that every shader path, every
 weights layout and the WebCodecs video path run. The page decodes each file in JavaScript and runs
 Algorithm 1 in the vertex shader; the positions it computed (read back with transform feedback)
-must match `skingim.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
+must match `skingim.codec.decoder.Decoder` within 1e-4 of the bounding-box diagonal, and its rendering
 must match a rendering of the Python-decoded positions with the same camera. CesiumMan.glb, encoded
 whole, must play textured (UVs and base colour texture from the surface members) and look like a
 drawing of the input itself. Broken files must show a message in the page.
@@ -188,7 +188,7 @@ def _reference_surface(surface, faces=None) -> dict | None:
 @needs_browser
 @pytest.mark.parametrize("name", list(CASES))
 def test_vertex_shader_matches_python_decoder(browser, encoded, name):
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
 
     path = encoded[name]
     api = _open(browser, path)
@@ -255,7 +255,7 @@ def test_textured_cesiumman_looks_like_the_input(browser, cesiumman, tmp_path):
     JPEG, loaded by skingim.io) by the page's reference path; the same drawing without the texture
     differs clearly, so a page that does not apply the texture fails."""
     import cv2
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.io import load_animation
 
     src, path = cesiumman
@@ -316,7 +316,7 @@ def test_textured_cesiumman_looks_like_the_input(browser, cesiumman, tmp_path):
 def test_broken_surface_member_shows_a_message(browser, cesiumman, tmp_path, member, junk, expect):
     """A textured file whose image member is not an image, or whose materials member is not JSON (the
     Python decoder refuses that too; it does not decode images)."""
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.errors import FormatError
 
     bad = tmp_path / f"bad_{member}.sgim"
@@ -366,7 +366,7 @@ def test_frame_rate_and_cpu_time(browser, encoded, name):
 @needs_browser
 def test_open_a_local_file(browser, encoded):
     """The file chooser (the drop target takes the same path): a File read with its stream()."""
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
 
     api = _open(browser, encoded["horse_original"])
     try:
@@ -395,8 +395,8 @@ def test_starts_after_the_first_segment_and_seeks_by_range(browser, encoded):
     """Over a slow link (8 kB/s) the page is ready once the rest package and segment 0 have arrived;
     a seek to the last segment hops over the segment headers and fetches it by range request, and
     the page still decodes exactly."""
+    from skingim.codec.decoder import Decoder
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
 
     path = encoded["horse_segments"]
     size = path.stat().st_size
@@ -435,8 +435,8 @@ def test_starts_after_the_first_segment_and_seeks_by_range(browser, encoded):
 def test_cut_off_file_plays_its_whole_segments(browser, encoded, tmp_path):
     """A file cut inside segment 2 plays segments 0 and 1 (as the Python decoder does) and says the
     rest is missing; a seek past the cut says so too."""
+    from skingim.codec.decoder import Decoder
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
 
     src = encoded["horse_segments"]
     with ContainerReader(src) as r:
@@ -507,9 +507,9 @@ def _rewrite(src, dst, replace: dict):
 def test_broken_vertex_rest_package_shows_a_message(browser, encoded, tmp_path, member, expect):
     """A vertex-domain file whose container is sound but whose mesh member is not Draco, or whose
     weights member holds the influence counts (one a vertex) and nothing after them."""
+    from skingim.codec.decoder import Decoder
     from skingim.codec.packing import pack
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
     from skingim.errors import FormatError
 
     src = encoded["horse_original"]
@@ -594,12 +594,10 @@ def _draco_inner_tail(data: bytes) -> bytes:
 def test_member_with_a_tail_shows_a_message(browser, encoded, tmp_path, case, member, tail, expect):
     """Bytes after a member's compressed stream (valid checksums and digests): the player refuses
     the file with a message naming it, as the Python decoder does."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "tests"))
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.errors import FormatError
-    from test_trailing_bytes import rewrite
+
+    from tests.test_trailing_bytes import rewrite
 
     fn = {"inner": _draco_inner_tail, "append": lambda d: d + b"junk", "twice": lambda d: d + d}[tail]
     bad = tmp_path / f"tail_{member.replace('/', '_')}.sgim"

@@ -6,7 +6,6 @@ where a missing plugin fails.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -183,9 +182,6 @@ def test_reconstruction_error_filter_closed_form(pml, horse):
     np.testing.assert_allclose(same["max_pct"], 0.0, atol=1e-5)  # float noise of the sampling
 
 
-@pytest.mark.skipif(importlib.util.find_spec("skingim.encoder") is None
-                    or importlib.util.find_spec("skingim.decoder") is None,
-                    reason="skingim.encoder / skingim.decoder not written yet")
 def test_encode_then_decode_through_the_filters(pml, horse, tmp_path):
     P, F = horse
     k = 4
@@ -206,7 +202,7 @@ def test_encode_then_decode_through_the_filters(pml, horse, tmp_path):
 
 def test_decoded_layers_carry_uvs_and_the_texture(pml, datasets, tmp_path):
     """A textured glTF decodes into layers with its UVs (vertex and wedge) and its texture image."""
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation
 
     anim = load_animation(datasets / "cesiumman" / "CesiumMan.glb")

@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import shutil
 import struct
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,7 @@ from skingim.cli import main
 from skingim.errors import SkingimError
 from skingim.io import load_animation
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import readers_data as R  # noqa: E402
+from tests import readers_data as R
 
 F32 = 1e-6  # float32 storage, coordinates below ~10
 
@@ -237,7 +235,7 @@ def _encode_input(fmt: str, w: Path) -> list[str]:
 def test_encode_reads_every_format(fmt, tmp_path, monkeypatch, capfd):
     import json
 
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.metrics import max_vertex_error_pct
 
     monkeypatch.chdir(tmp_path)
@@ -282,8 +280,8 @@ def test_dembones_encode_with_the_fbx_skeleton(datasets, tmp_path):
     """60 frames of Bone_Anim.abc encoded with the weights of Bone_Skin.fbx (poses fitted) within the
     default 0.3 % bound (the 400-frame CLI run is in tests marked slow and in `make reproduce`)."""
     from skingim.animation import Animation
-    from skingim.decoder import Decoder
-    from skingim.encoder import encode_animation
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import encode_animation
     from skingim.metrics import max_vertex_error_pct
 
     d = datasets / "dembones_bone"

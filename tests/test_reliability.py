@@ -17,11 +17,7 @@ from skingim.cli import main
 from skingim.errors import SkingimError
 from skingim.outputs import TEMP_PREFIX
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 
 def _one_line(capsys) -> str:
@@ -34,7 +30,7 @@ def _one_line(capsys) -> str:
 def long_sgim(tmp_path_factory) -> Path:
     """300 frames of 1986 vertices with a given skeleton (no decomposition): a decode into PLY
     frames takes about half a second, long enough to be killed in the middle."""
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
 
     d = S.twisting_cylinder(n_vertices=2000, frames=300)
     skel = Skeleton(R=d["rotations"], T=d["translations"], W=d["weights"])
@@ -95,7 +91,7 @@ def degenerate_npz(tmp_path) -> Path:
 
 def test_python_api_checks_its_input(degenerate_npz, tmp_path):
     """encode_animation refuses what the CLI refuses, naming the file load_animation read."""
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation
 
     for lazy in (False, True):

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,14 +20,9 @@ from skingim.codec.vertex_weights import quantize_vertex_weights
 from skingim.container import ContainerReader
 from skingim.errors import FormatError, SkingimError
 
+from datasets_scripts import synthetic as S
 from tests.conftest import rewrite_container
 from tests.test_golden import GOLDEN, make_golden
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["elastic_cow_30_default", pytest.param("horse_gallop_12_default",

@@ -11,15 +11,11 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
-from skingim.encoder import encode_animation
+from skingim.codec.encoder import encode_animation
 from skingim.errors import SkingimError
 from skingim.outputs import TEMP_PREFIX, FrameFolder, atomic_file, claim_file, claim_frame_folder, sweep
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 
 def snapshot(folder: Path) -> dict:
@@ -288,8 +284,8 @@ def cow_pair(datasets, tmp_path_factory):
 
 
 def test_flips_inside_a_large_dt_video_are_refused(cow_pair, tmp_path, capsys):
+    from skingim.codec.decoder import Decoder
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
     from skingim.errors import FormatError
 
     big = cow_pair[2]
@@ -318,7 +314,7 @@ def test_flips_inside_a_large_dt_video_are_refused(cow_pair, tmp_path, capsys):
 
 def test_members_from_another_file_are_refused(cow_pair, tmp_path, capsys):
 
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.errors import FormatError
 
     a, b = (_records(p.read_bytes()) for p in cow_pair[:2])

@@ -4,9 +4,6 @@ still decodes the frames before the cut."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
@@ -15,11 +12,7 @@ from skingim.codec.decoder import Decoder
 from skingim.codec.encoder import encode_animation
 from skingim.errors import FormatError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from datasets_scripts import synthetic as S  # noqa: E402
+from datasets_scripts import synthetic as S
 
 K, PER = 40, 6  # 40 frames at 30 fps, segments of 0.2 s = 6 frames: 7 segments, the last of 4
 

@@ -9,7 +9,6 @@ import io
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +17,9 @@ from skingim.animation import Animation, Skeleton
 from skingim.cli import main
 from skingim.container import ContainerReader, ContainerWriter
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
+from datasets_scripts import synthetic as S
 
-from datasets_scripts import synthetic as S  # noqa: E402
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 # dt_video of the codecs whose muxer marks no end (raw m4v / hevc elementary streams, NUT) is the
 # one member where a tail is not told apart; IVF (svtav1, vp9) and AVI (mpeg4) are checked
@@ -34,7 +31,7 @@ TAILS = {"zeros": lambda d: d + b"\0" * 8, "twice": lambda d: d + d, "junk": lam
 
 @pytest.fixture(scope="module")
 def seeds(tmp_path_factory) -> dict[str, Path]:
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
     from skingim.video import available_codecs
 
     avail = {c for c, i in available_codecs().items() if i["available"]}

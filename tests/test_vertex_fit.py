@@ -1,15 +1,12 @@
 """Scaling kernels: the chunked vertex map equals the one-shot one; midpoint subdivision."""
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from skingim.codec.stages.vertex_fit import closest_on_triangles, original_vertex_map
 from skingim.gim import generate_gim
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from datasets_scripts.subdivide import midpoint_subdivide  # noqa: E402
+from datasets_scripts.subdivide import midpoint_subdivide
 
 
 @pytest.fixture(scope="module")

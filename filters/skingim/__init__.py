@@ -21,9 +21,9 @@ def __getattr__(name):
         "GeometryImage": ("skingim.gim", "GeometryImage"),
         "decompose": ("skingim.decompose", "decompose"),
         "DecomposeParams": ("skingim.decompose", "DecomposeParams"),
-        "encode_animation": ("skingim.encoder", "encode_animation"),
-        "encode_stream": ("skingim.encoder", "encode_stream"),
-        "Decoder": ("skingim.decoder", "Decoder"),
+        "encode_animation": ("skingim.codec.encoder", "encode_animation"),
+        "encode_stream": ("skingim.codec.encoder", "encode_stream"),
+        "Decoder": ("skingim.codec.decoder", "Decoder"),
     }
     if name in lazy:
         import importlib

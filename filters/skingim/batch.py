@@ -231,7 +231,7 @@ def _one_line(exc: BaseException) -> str:
 # the worker side
 def _errors(anim, path) -> dict:
     """Decode `path` and compare it with `anim`, frame by frame."""
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
 
     mx, mean = [], []
     with Decoder(path) as d:

@@ -356,7 +356,7 @@ def _apply_decode(layers: list[Layer], p: dict, progress: Progress) -> FilterRes
     if not path or not Path(path).is_file():
         raise SkingimError(f"input_path: no such file {path!r}")
 
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
 
     dec = Decoder(path)
     start, stop = p["frame_start"], p["frame_stop"]

@@ -166,7 +166,7 @@ def run(args) -> dict:
 def _decode(args, out: Path, fmt: str) -> dict:
     import time
 
-    from skingim.decoder import Decoder
+    from skingim.codec.decoder import Decoder
     from skingim.io import write_npz_frames
     from skingim.outputs import atomic_file
 

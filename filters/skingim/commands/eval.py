@@ -42,8 +42,8 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
     """Compare a decoded stream with its source; see the module docstring for the keys."""
     import numpy as np
 
-    from skingim.decoder import Decoder
-    from skingim.encoder import rate_summary
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import rate_summary
     from skingim.metrics import HausdorffEvaluator, kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     with Decoder(sgim_path) as d:
@@ -140,8 +140,8 @@ def error_bound_pct(manifest: dict, anim) -> float | None:
 
 
 def run(args) -> dict:
+    from skingim.codec.decoder import Decoder
     from skingim.commands.decode import naming, parse_frames
-    from skingim.decoder import Decoder
     from skingim.io import load_animation
     from skingim.limits import preflight
     from skingim.progress import TqdmProgress, null_progress

@@ -79,10 +79,10 @@ def is_sgim(path) -> bool:
 def sgim_info(path) -> dict:
     """The `info` summary of a .sgim file, from its header, manifest and container index (nothing
     is decoded beyond the rest package's checks)."""
+    from skingim.codec.decoder import Decoder
     from skingim.codec.encoder import rate_summary
     from skingim.commands.decode import naming
     from skingim.container import ContainerReader
-    from skingim.decoder import Decoder
     from skingim.limits import preflight
 
     with naming(path):

@@ -47,7 +47,7 @@ def load_case(datasets: Path, name: str):
 
 
 def encode_case(datasets: Path, name: str, out: Path) -> None:
-    from skingim.encoder import encode_animation
+    from skingim.codec.encoder import encode_animation
 
     encode_animation(load_case(datasets, name), out, **CASES[name][2])
 

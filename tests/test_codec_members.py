@@ -48,7 +48,7 @@ def test_every_truncation_raises_format_error(name):
 def test_unpack_bounds_the_decompressed_size():
     data = pack(bytes(1000))
     assert unpack(data, "x", max_size=1000) == bytes(1000)
-    with pytest.raises(FormatError, match="x holds more than the 999 bytes expected"):
+    with pytest.raises(FormatError, match="x decompresses to more than the 999 bytes"):
         unpack(data, "x", max_size=999)
     with pytest.raises(FormatError, match="y is corrupt"):
         unpack(b"not lzma at all", "y")

@@ -419,7 +419,7 @@ def test_memory_bombs_are_refused_with_bounded_memory(small_sgim, tmp_path):
     big_video = encode_video(np.full((2, 1024, 1024, 3), 0.5), "ffv1", 8)  # frames far above the shape
     cases = {
         "lzma_bomb_mcgim": ({}, {"mcgim": bomb}, "member 'mcgim' decompresses to more than"),
-        "lzma_bomb_dt_fix": ({}, {"dt_fix": bomb}, "DT corrections holds more than"),
+        "lzma_bomb_dt_fix": ({}, {"dt_fix": bomb}, "DT corrections decompresses to more than"),
         "lzma_bomb_vertex_map": ({}, {"vertex_map": bomb}, "member 'vertex_map' decompresses to more than"),
         "gim_height": ({"gim.height": 10**6}, {}, "gim.height = 1000000 is outside"),
         "gim_width": ({"gim.width": 40000, "video.shape": [m["gim"]["height"], 40000]}, {},

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from skingim.errors import SkingimError
-from skingim.skinning import prune_weights
-from skingim.skinning.maps import (
+from skingim.codec.maps import (
     decode_ism,
     decode_wsm,
     encode_ism,
@@ -15,6 +13,8 @@ from skingim.skinning.maps import (
     max_bones,
     sort_influences,
 )
+from skingim.errors import SkingimError
+from skingim.skinning import prune_weights
 
 
 @pytest.mark.parametrize("bits", [8, 16])

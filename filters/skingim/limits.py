@@ -11,30 +11,29 @@ expand to. This module gives:
 * `declared_shapes(manifest, limits)`: the manifest's shapes as checked integers (FormatError when a
   shape is missing, not an integer, inconsistent, or above a limit).
 * `member_bounds(shapes)`: the largest decompressed size each compressed member may have, and the
-  exact size of the raw ones, derived from the shapes.
-* `bounded_decompress(data, max_size, what, method)`: lzma / zlib decompression that stops (one
-  FormatError) as soon as the output would pass `max_size`; peak memory is `max_size`.
+  exact size of the raw ones, derived from the shapes by each member module's ``bounds`` (the bound
+  lives beside the member's encode / decode pair).
+* `bounded_decompress(data, max_size, what, method)` (`skingim.codec.packing`, used here): lzma /
+  zlib decompression that stops (one FormatError) as soon as the output would pass `max_size`.
 * `preflight(path)`: all of the above on a file, with every compressed member expanded in chunks
   (constant memory, output discarded), before a `Decoder` touches it.
 """
 
 from __future__ import annotations
 
-import lzma
 import os
-import zlib
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from skingim.codec.packing import bounded_decompress
 from skingim.errors import FormatError
 
-__all__ = ["Limits", "declared_shapes", "member_bounds", "bounded_decompress", "preflight"]
+__all__ = ["Limits", "declared_shapes", "member_bounds", "preflight"]
 
 _ENV = {"max_frames": "SKINGIM_MAX_FRAMES", "max_vertices": "SKINGIM_MAX_VERTICES",
         "max_faces": "SKINGIM_MAX_FACES", "max_bones": "SKINGIM_MAX_BONES",
         "max_texture": "SKINGIM_MAX_TEXTURE"}
-_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -150,9 +149,13 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
         if not abs(x) <= MAX_MAGNITUDE:
             raise FormatError(f"manifest {path} = {x:g} is beyond +-{MAX_MAGNITUDE:g} (decoded "
                               "positions would overflow)")
+    return (_vertex_shapes if m.get("rest_domain") == "vertices" else _gim_shapes)(m, lim)
+
+
+def _gim_shapes(m: dict, lim: Limits) -> dict:
+    """Rest domain "gim": frames, bones, the geometry image and its video, the skinning maps, the
+    seam tables and (connectivity "original") the output mesh."""
     t = lim.max_texture
-    if m.get("rest_domain") == "vertices":
-        return _vertex_shapes(m, lim)
     s = {"frames": _int(m, "video.frames", 1, lim.max_frames, "SKINGIM_MAX_FRAMES"),
          "bones": _int(m, "skeleton.bones", 1, lim.max_bones, "SKINGIM_MAX_BONES"),
          "height": _int(m, "gim.height", 1, t, "SKINGIM_MAX_TEXTURE"),
@@ -192,128 +195,41 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
     return s
 
 
+def _member_modules(domain: str) -> tuple:
+    """The member modules of a rest domain, in the order `preflight` checks them (each has
+    ``bounds(s, m)``)."""
+    from skingim.codec import (
+        basis,
+        corrections,
+        faces,
+        maps,
+        mask,
+        poses,
+        scales,
+        seam,
+        texture,
+        vertex_centers,
+        vertex_map,
+        vertex_weights,
+    )
+
+    if domain == "vertices":  # the Draco ``mesh`` member is bounded by its decoder's checks
+        return vertex_weights, vertex_centers, poses, corrections, basis
+    return mask, texture, seam, maps, scales, poses, faces, vertex_map, corrections
+
+
 def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple[str, int, bool]]:
     """member -> (kind, bytes, exact): kind "lzma" / "zlib" (decompressed size) or "raw" (stored
-    size), derived from the declared shapes `s` (`declared_shapes`); exact False marks an upper
-    bound. `valid`, the number of valid chart texels (set bits of the mask), makes the texture and
-    skinning-map sizes exact."""
-    if s.get("rest_domain") == "vertices":
-        return _vertex_bounds(s, m)
-    k, W, cr = s["frames"], s["width"], s["chart_rows"]
-    tex = s["texels"] if valid is None else valid + s["n_seam"]
-    ex = valid is not None
-    map_bytes = 1 if s["map_bits"] <= 8 else 2
-    out = {"mask": ("lzma", -(-cr * W // 8), True),
-           "mcgim": ("lzma", 12 * tex, ex), "cor": ("lzma", 12 * tex, ex),
-           "seam": ("lzma", 4 * (3 * s["strip_triangles"] + s["excluded_cells"]), True),
-           "ism": ("lzma", 3 * map_bytes * tex, ex), "wsm": ("lzma", 3 * map_bytes * tex, ex),
-           "dt_scales": ("raw", 12 * k, True)}
-    out["poses"] = _poses_bound(s, m)
-    if s["connectivity"] == "original":
-        n, f = s["vertices"], s["faces"]
-        enc = m.get("original", {}).get("face_encoding")
-        if enc == "canon-lzma":
-            out["faces"] = ("lzma", 12 * f, True)
-        out["vertex_map"] = ("lzma", 14 * n, True)
-    out.update(_fix_bound(m, k, s["vertices"], tex))
+    size), asked of every member module of the stream's rest domain (its ``bounds``) with the
+    declared shapes `s` (`declared_shapes`); exact False marks an upper bound. `valid`, the number
+    of valid chart texels (set bits of the mask), makes the texture and skinning-map sizes exact."""
+    domain = s.get("rest_domain", "gim")
+    if domain == "gim" and valid is not None:
+        s = dict(s, texels=valid + s["n_seam"], texels_exact=True)
+    out: dict[str, tuple[str, int, bool]] = {}
+    for member in _member_modules(domain):
+        out.update(member.bounds(s, m))
     return out
-
-
-def _fix_bound(m: dict, k: int, vertices: int, texels: int) -> dict[str, tuple[str, int, bool]]:
-    """The corrections member's bound, when the manifest declares one: k frames of at most every
-    output vertex (domain "vertex") or texel corrected."""
-    fx = m.get("stream", {}).get("dt_fix")
-    if not isinstance(fx, dict):
-        return {}
-    count = vertices if fx.get("domain") == "vertex" else texels
-    return {str(fx.get("member", "dt_fix")): ("lzma", 4 * (k + 4 * k * count), False)}
-
-
-def _poses_bound(s: dict, m: dict) -> tuple[str, int, bool]:
-    from skingim.codec.poses import MODES, pose_stream_size
-
-    ph = m.get("stream", {}).get("poses", {})
-    mode = ph.get("mode") if isinstance(ph, dict) else None
-    method = ph.get("compression") if isinstance(ph, dict) else None
-    known = mode in MODES
-    size = pose_stream_size(mode if known else "affine32", s["frames"], s["bones"])
-    return ("zlib" if method == "zlib" else "lzma", size, known)
-
-
-def _vertex_bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
-    """`member_bounds` of rest domain "vertices" (the Draco ``mesh`` member is bounded by its
-    decoder's own checks of the declared counts)."""
-    from skingim.codec.vertex_weights import weights_size
-
-    k, n, K = s["frames"], s["vertices"], s["influences"]
-    out = {"weights": ("lzma", weights_size(n, K, s["bones"], s["weight_bits"]), False),
-           "centers": ("lzma", 12 * n, True), "poses": _poses_bound(s, m)}
-    out.update(_fix_bound(m, k, n, n))
-    b = m.get("stream", {}).get("basis")
-    if b is not None:  # the residual basis: 3n values per component, m coefficients per frame
-        from skingim.codec.basis import BasisInfo
-
-        c = BasisInfo.from_json(b).components
-        out.update({"basis": ("lzma", 12 * c * n, True), "coefs": ("lzma", 4 * c * k, True)})
-    return out
-
-
-def bounded_decompress(data: bytes, max_size: int, what: str, method: str = "lzma",
-                       keep: bool = True, exact: bool = False) -> bytes:
-    """Decompress `data` (one lzma / xz stream, or zlib) to at most `max_size` bytes.
-
-    Raises FormatError when the data is corrupt, when its output would exceed `max_size` (the
-    decompressor stops at max_size + 1 bytes, so a bomb costs no more), when it is shorter than
-    `max_size` with exact=True, or when bytes follow the end of the stream (concatenated streams are
-    refused: `lzma.decompress` would expand them all). keep=False expands in 1 MiB pieces and
-    discards them (checks only).
-    """
-    if method == "lzma":
-        d = lzma.LZMADecompressor()
-        errors: tuple = (lzma.LZMAError,)
-    elif method == "zlib":
-        d = zlib.decompressobj()
-        errors = (zlib.error,)
-    else:
-        raise FormatError(f"{what}: unknown compression {method!r}")
-    out, total = [], 0
-    try:
-        if method == "lzma":
-            buf = d.decompress(data, max_length=min(_CHUNK, max_size + 1))
-            while True:
-                total += len(buf)
-                if total > max_size:
-                    break
-                if keep:
-                    out.append(buf)
-                if d.eof or (not buf and d.needs_input):
-                    break
-                buf = d.decompress(b"", max_length=min(_CHUNK, max_size + 1 - total))
-            tail, done = d.unused_data, d.eof
-        else:
-            buf = d.decompress(data, min(_CHUNK, max_size + 1))
-            while True:
-                total += len(buf)
-                if total > max_size:
-                    break
-                if keep:
-                    out.append(buf)
-                if d.eof or not d.unconsumed_tail:
-                    break
-                buf = d.decompress(d.unconsumed_tail, min(_CHUNK, max_size + 1 - total))
-            tail, done = d.unused_data, d.eof
-    except errors as exc:
-        raise FormatError(f"{what} is corrupt: {exc}") from None
-    if total > max_size:
-        raise FormatError(f"{what} decompresses to more than the {max_size} bytes its declared shape "
-                          "allows (corrupt or hostile)")
-    if not done:
-        raise FormatError(f"{what} is corrupt: compressed data ends early")
-    if exact and total != max_size:
-        raise FormatError(f"{what} holds {total} bytes, its declared shape {max_size}")
-    if tail:
-        raise FormatError(f"{what} is corrupt: {len(tail)} bytes after the compressed data")
-    return b"".join(out) if keep else b""
 
 
 def _check_segment(r, sg, s: dict, m: dict, valid) -> None:

@@ -39,7 +39,7 @@ from skingim.codec.packing import (
 from skingim.errors import FormatError
 
 __all__ = ["BasisInfo", "MAX_COMPONENTS", "encode_basis", "decode_basis", "encode_coefs", "decode_coefs",
-           "basis_fields"]
+           "basis_fields", "bounds"]
 
 MAX_COMPONENTS = 256  # the decoder refuses more (each costs 3n values and a multiply-add per frame)
 _LIMIT = (1 << 31) - 1  # zigzag values must fit the 4 byte planes
@@ -122,3 +122,14 @@ def basis_fields(B: np.ndarray, scales) -> np.ndarray:
     B = np.asarray(B, dtype=np.int64)
     w = np.asarray(scales, dtype=np.float64)
     return (B.reshape(len(B), -1).astype(np.float64)) * w[:, None]
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`) and the manifest's ``stream.basis``: 3n values per
+    component, one coefficient per frame."""
+    b = m.get("stream", {}).get("basis")
+    if b is None:
+        return {}
+    c, n, k = BasisInfo.from_json(b).components, s["vertices"], s["frames"]
+    return {"basis": ("lzma", 12 * c * n, True), "coefs": ("lzma", 4 * c * k, True)}

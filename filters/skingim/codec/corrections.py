@@ -21,7 +21,7 @@ import numpy as np
 from skingim.codec.packing import LZMA_PRESET, byte_planes, pack_symbols, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["FIX_STEP", "encode_corrections", "Corrections"]
+__all__ = ["FIX_STEP", "encode_corrections", "Corrections", "corrections_size", "bounds"]
 
 FIX_STEP = 1.1  # correction step / threshold: sqrt(3) / 2 * 1.1 = 0.95 of the threshold remains at most
 
@@ -60,8 +60,7 @@ class Corrections:
     """
 
     def __init__(self, data: bytes, k: int, nv: int, step: float, temporal: bool = False):
-        # at most every id of every frame corrected: k counts and 4 values per correction
-        raw = unpack(data, "DT corrections", max_size=4 * (k + 4 * k * nv))
+        raw = unpack(data, "DT corrections", max_size=corrections_size(k, nv))
         if len(raw) % 4:
             raise FormatError("DT corrections have a bad size")
         self.raw = np.frombuffer(raw, dtype=np.uint8)
@@ -102,3 +101,20 @@ class Corrections:
                 last = i
             pos += c
             yield i, v * self.step
+
+
+def corrections_size(k: int, count: int) -> int:
+    """Largest decompressed bytes of k frames with at most `count` ids corrected each (k counts and
+    4 values per correction)."""
+    return 4 * (k + 4 * k * count)
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`) and the manifest's ``stream.dt_fix``: every output
+    vertex (domain "vertex") or texel of every frame corrected."""
+    fx = m.get("stream", {}).get("dt_fix")
+    if not isinstance(fx, dict):
+        return {}
+    count = s["vertices"] if fx.get("domain") == "vertex" else s.get("texels", s["vertices"])
+    return {str(fx.get("member", "dt_fix")): ("lzma", corrections_size(s["frames"], count), False)}

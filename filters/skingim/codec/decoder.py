@@ -45,7 +45,7 @@ from skingim.codec.basis import basis_fields, decode_basis, decode_coefs
 from skingim.codec.corrections import Corrections
 from skingim.codec.faces import decode_faces
 from skingim.codec.manifest import Manifest, segment_member
-from skingim.codec.maps import decode_map
+from skingim.codec.maps import decode_ism, decode_map, decode_wsm
 from skingim.codec.mask import decode_mask
 from skingim.codec.poses import decode_poses
 from skingim.codec.rest_mesh import decode_rest_mesh_attributes
@@ -60,7 +60,6 @@ from skingim.container import ContainerReader
 from skingim.errors import FormatError, SkingimError
 from skingim.gim import GeometryImage, dequantize
 from skingim.limits import preflight
-from skingim.skinning.maps import decode_ism, decode_wsm
 from skingim.skinning.texel import TexelSkinner
 from skingim.video import decode_video
 

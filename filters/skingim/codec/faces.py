@@ -20,7 +20,7 @@ import numpy as np
 from skingim.codec.packing import pack, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["canonical_faces", "encode_faces", "decode_faces"]
+__all__ = ["canonical_faces", "encode_faces", "decode_faces", "bounds"]
 
 
 def canonical_faces(F: np.ndarray) -> np.ndarray:
@@ -127,3 +127,11 @@ def decode_faces(data: bytes, encoding: str, n: int, m: int) -> tuple[np.ndarray
     if F.size and (F.min() < 0 or F.max() >= n):
         raise FormatError("faces member refers to vertices outside the mesh")
     return F, np.arange(n)
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`) and the manifest's face encoding."""
+    if s["connectivity"] != "original" or m.get("original", {}).get("face_encoding") != "canon-lzma":
+        return {}  # "draco-index": bounded by the Draco decoder's checks of the declared counts
+    return {"faces": ("lzma", 12 * s["faces"], True)}

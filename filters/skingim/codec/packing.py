@@ -3,21 +3,24 @@
 Integer residuals are zigzag-mapped to unsigned integers (0, -1, 1, -2, ... -> 0, 1, 2, 3, ...) and
 split into byte planes, most significant first: small residuals leave the high planes almost all
 zero, which lzma then codes in a few bytes. Every lzma member goes through `pack` / `unpack`, so a
-corrupt or truncated member always ends in one `FormatError` naming it.
+corrupt, truncated or oversized member always ends in one `FormatError` naming it.
 """
 
 from __future__ import annotations
 
 import lzma
+import zlib
 
 import numpy as np
 
 from skingim.errors import FormatError
 
-__all__ = ["LZMA_PRESET", "portable", "pack", "pack_symbols", "unpack", "zigzag", "unzigzag", "byte_planes",
-           "from_byte_planes"]
+__all__ = ["LZMA_PRESET", "portable", "pack", "pack_symbols", "unpack", "bounded_decompress", "zigzag",
+           "unzigzag", "byte_planes", "from_byte_planes"]
 
 LZMA_PRESET = 9 | lzma.PRESET_EXTREME
+_CHUNK = 1 << 20  # bounded_decompress(keep=False) expands in pieces of this size
+_UNBOUNDED = 1 << 62  # unpack without a bound
 
 
 def portable(x) -> list[float] | float:
@@ -48,25 +51,65 @@ def pack_symbols(data: bytes, preset: int = LZMA_PRESET) -> bytes:
 
 
 def unpack(data: bytes, what: str, max_size: int | None = None) -> bytes:
-    """Inverse of `pack`; raises FormatError naming `what` when the data is corrupt or truncated.
+    """Inverse of `pack`: at most `max_size` bytes (`bounded_decompress`, lzma); raises FormatError
+    naming `what` when the data is corrupt, truncated, or would expand beyond its declared shape.
+    Every member decoder gives `max_size`; None (no bound) is for tests and tools."""
+    return bounded_decompress(data, _UNBOUNDED if max_size is None else int(max_size), what)
 
-    With `max_size` the decompression stops after that many bytes and a member that would expand
-    beyond it is refused, so a hostile member cannot make the decoder allocate more than its
-    declared shape.
+
+def bounded_decompress(data: bytes, max_size: int, what: str, method: str = "lzma",
+                       keep: bool = True, exact: bool = False) -> bytes:
+    """Decompress `data` (one lzma / xz stream, or zlib) to at most `max_size` bytes.
+
+    The one bounded decompressor of the package (the member decoders through `unpack`, the poses'
+    zlib streams, `skingim.limits.preflight`). Raises FormatError when the data is corrupt, when its
+    output would exceed `max_size` (the decompressor stops at max_size + 1 bytes, so a bomb costs no
+    more), when it is shorter than `max_size` with exact=True, or when bytes follow the end of the
+    stream (concatenated streams are refused: `lzma.decompress` would expand them all). keep=False
+    expands in 1 MiB pieces and discards them (checks only); keep=True expands in one call (peak
+    memory: the output).
     """
-    dec = lzma.LZMADecompressor()
-    limit = -1 if max_size is None else int(max_size)
+    if method == "lzma":
+        d = lzma.LZMADecompressor()
+        errors: tuple = (lzma.LZMAError,)
+    elif method == "zlib":
+        d = zlib.decompressobj()
+        errors = (zlib.error,)
+    else:
+        raise FormatError(f"{what}: unknown compression {method!r}")
+    step = max_size + 1 if keep else min(_CHUNK, max_size + 1)
+    out, total = [], 0
     try:
-        raw = dec.decompress(bytes(data), limit)
-        if not dec.eof and max_size is not None and len(raw) >= limit and dec.decompress(b"", 1):
-            raise FormatError(f"{what} holds more than the {limit} bytes expected")
-    except lzma.LZMAError as exc:
+        buf = d.decompress(bytes(data), step)
+        while True:
+            total += len(buf)
+            if total > max_size:
+                break
+            if keep:
+                out.append(buf)
+            if d.eof:
+                break
+            if method == "lzma":  # lzma keeps its unread input inside
+                if not buf and d.needs_input:
+                    break
+                more = b""
+            else:  # zlib hands the unread input back
+                if not d.unconsumed_tail:
+                    break
+                more = d.unconsumed_tail
+            buf = d.decompress(more, min(step, max_size + 1 - total))
+    except errors as exc:
         raise FormatError(f"{what} is corrupt: {exc}") from None
-    if not dec.eof:
-        raise FormatError(f"{what} is corrupt: compressed data ended before the end-of-stream marker")
-    if dec.unused_data:  # a second stream or garbage: refused, as `limits.bounded_decompress` does
-        raise FormatError(f"{what} is corrupt: {len(dec.unused_data)} bytes after the compressed data")
-    return raw
+    if total > max_size:
+        raise FormatError(f"{what} decompresses to more than the {max_size} bytes its declared shape "
+                          "allows (corrupt or hostile)")
+    if not d.eof:
+        raise FormatError(f"{what} is corrupt: compressed data ends early")
+    if exact and total != max_size:
+        raise FormatError(f"{what} holds {total} bytes, its declared shape {max_size}")
+    if d.unused_data:
+        raise FormatError(f"{what} is corrupt: {len(d.unused_data)} bytes after the compressed data")
+    return b"".join(out) if keep else b""
 
 
 def zigzag(x: np.ndarray) -> np.ndarray:

@@ -47,11 +47,19 @@ import zlib
 
 import numpy as np
 
-from skingim.codec.packing import byte_planes, from_byte_planes, pack, portable, unpack, unzigzag, zigzag
+from skingim.codec.packing import (
+    bounded_decompress,
+    byte_planes,
+    from_byte_planes,
+    pack,
+    portable,
+    unzigzag,
+    zigzag,
+)
 from skingim.errors import FormatError, SkingimError
 from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 
-__all__ = ["BITS", "MODES", "encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size"]
+__all__ = ["BITS", "MODES", "encode_poses", "decode_poses", "pose_error_bound", "pose_stream_size", "bounds"]
 
 MODES = ("rotvec", "quat16", "affine32")
 BITS = (8, 16)  # bits per quantized rotation and translation component, rotvec and quat16
@@ -66,23 +74,9 @@ def _compress(planes: bytes) -> tuple[str, bytes]:
 
 def _decompress(method: str, data: bytes, size: int) -> bytes:
     """The delta planes of `size` bytes (longer output is refused)."""
-    if method == "lzma":
-        return unpack(data, "pose stream", max_size=size)
-    if method != "zlib":
+    if method not in ("lzma", "zlib"):
         raise FormatError(f"unknown pose compression {method!r}")
-    try:
-        dec = zlib.decompressobj()
-        raw = dec.decompress(data, size)
-        if not dec.eof and dec.decompress(dec.unconsumed_tail, 1):
-            raise FormatError(f"pose stream holds more than the {size} bytes expected")
-    except zlib.error as exc:
-        raise FormatError(f"pose stream is corrupt: {exc}") from None
-    if not dec.eof:
-        raise FormatError("pose stream is corrupt: compressed data ended early")
-    tail = dec.unused_data or dec.unconsumed_tail
-    if tail:
-        raise FormatError(f"pose stream is corrupt: {len(tail)} bytes after the compressed data")
-    return raw
+    return bounded_decompress(data, size, "pose stream", method)
 
 
 def _delta_planes(U: np.ndarray, order: int = 1) -> bytes:
@@ -383,3 +377,14 @@ def pose_error_bound(header: dict, radius: float) -> float:
         tr = float(np.linalg.norm(np.asarray(header["t_span"]) / (2 * ((1 << bits) - 1))))
         return rot + tr
     return 2.0 ** -23 * 4 * radius
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`) and the manifest's pose header `m`."""
+    ph = m.get("stream", {}).get("poses", {})
+    mode = ph.get("mode") if isinstance(ph, dict) else None
+    method = ph.get("compression") if isinstance(ph, dict) else None
+    known = mode in MODES
+    size = pose_stream_size(mode if known else "affine32", s["frames"], s["bones"])
+    return {"poses": ("zlib" if method == "zlib" else "lzma", size, known)}

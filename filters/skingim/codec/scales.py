@@ -9,7 +9,7 @@ import numpy as np
 
 from skingim.errors import FormatError
 
-__all__ = ["encode_scales", "decode_scales"]
+__all__ = ["encode_scales", "decode_scales", "bounds"]
 
 
 def encode_scales(scales: np.ndarray) -> bytes:
@@ -22,3 +22,9 @@ def decode_scales(data: bytes, k: int) -> np.ndarray:
     if len(data) != 12 * k:
         raise FormatError(f"dt_scales holds {len(data)} bytes, expected {12 * k}")
     return np.frombuffer(data, dtype="<f4").reshape(k, 3).astype(np.float64)
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`) (kind "raw": the stored size)."""
+    return {"dt_scales": ("raw", 12 * s["frames"], True)}

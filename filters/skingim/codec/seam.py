@@ -15,7 +15,7 @@ import numpy as np
 from skingim.codec.packing import pack, unpack
 from skingim.errors import FormatError
 
-__all__ = ["encode_seam", "decode_seam"]
+__all__ = ["encode_seam", "decode_seam", "seam_size", "bounds"]
 
 
 def encode_seam(strip: np.ndarray, excluded: np.ndarray) -> bytes:
@@ -33,7 +33,7 @@ def decode_seam(data: bytes | None, n_strip: int, n_excluded: int,
         n_strip = n_excluded = 0
         raw = np.zeros(0, dtype="<i4")
     else:
-        need = 4 * (3 * n_strip + n_excluded)
+        need = seam_size(n_strip, n_excluded)
         raw = np.frombuffer(unpack(data, "seam table", max_size=need), dtype="<i4")
     if raw.size != 3 * n_strip + n_excluded:
         raise FormatError("seam table has the wrong size")
@@ -44,3 +44,14 @@ def decode_seam(data: bytes | None, n_strip: int, n_excluded: int,
     if strip.size and (strip.min() < 0 or strip.max() >= valid.size or not valid[strip].all()):
         raise FormatError("seam table refers to texels that are not valid")
     return strip, excluded
+
+
+def seam_size(n_strip: int, n_excluded: int) -> int:
+    """Decompressed bytes of the seam member."""
+    return 4 * (3 * n_strip + n_excluded)
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`)."""
+    return {"seam": ("lzma", seam_size(s["strip_triangles"], s["excluded_cells"]), True)}

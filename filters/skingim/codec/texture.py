@@ -19,7 +19,7 @@ from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, u
 from skingim.errors import FormatError
 
 __all__ = ["encode_texture", "decode_texture", "split_texels", "chart_predictions", "decode_chart_texels",
-           "requantize16"]
+           "requantize16", "texture_size", "bounds"]
 
 
 def requantize16(qb: np.ndarray, bits: int) -> np.ndarray:
@@ -104,10 +104,22 @@ def encode_texture(I: np.ndarray, valid_charts: np.ndarray, seam: np.ndarray) ->
 def decode_texture(data: bytes, valid_charts: np.ndarray, n_seam: int, channels: int) -> tuple:
     """Inverse of `encode_texture`: (chart values (h,w,c) int64, seam values (n_seam,c) int64)."""
     p = int(valid_charts.sum())
-    need = 4 * channels * (p + n_seam)
+    need = texture_size(p + n_seam, channels)
     raw = unpack(data, "texture data", max_size=need)
     if len(raw) != need:
         raise FormatError(f"texture holds {len(raw)} bytes, expected {need}")
     res = unzigzag(from_byte_planes(raw[: 4 * channels * p], channels, p)).T
     seam = unzigzag(from_byte_planes(raw[4 * channels * p:], channels, n_seam)).T
     return decode_chart_texels(res, valid_charts), np.cumsum(seam, axis=0)
+
+
+def texture_size(texels: int, channels: int = 3) -> int:
+    """Decompressed bytes of a texture of `texels` valid chart and seam texels."""
+    return 4 * channels * texels
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`); exact once the mask has given the valid texels."""
+    size, exact = texture_size(s["texels"]), s.get("texels_exact", False)
+    return {"mcgim": ("lzma", size, exact), "cor": ("lzma", size, exact)}

@@ -16,7 +16,7 @@ from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, u
 from skingim.errors import FormatError
 from skingim.gim import QMAX
 
-__all__ = ["encode_vertex_centers", "decode_vertex_centers"]
+__all__ = ["encode_vertex_centers", "decode_vertex_centers", "bounds"]
 
 
 def encode_vertex_centers(Qc: np.ndarray, order: np.ndarray) -> bytes:
@@ -34,3 +34,9 @@ def decode_vertex_centers(data: bytes, n: int, order: np.ndarray) -> np.ndarray:
     out = np.empty((n, 3), dtype=np.uint16)
     out[order] = Q
     return out
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`)."""
+    return {"centers": ("lzma", 12 * s["vertices"], True)}

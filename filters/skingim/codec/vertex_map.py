@@ -19,7 +19,8 @@ import scipy.sparse as sp
 from skingim.codec.packing import byte_planes, from_byte_planes, pack, unpack, unzigzag, zigzag
 from skingim.errors import FormatError
 
-__all__ = ["encode_vertex_map", "decode_vertex_map", "quantize_vertex_bary", "BARY_STEP", "BARY_ZERO"]
+__all__ = ["encode_vertex_map", "decode_vertex_map", "quantize_vertex_bary", "BARY_STEP", "BARY_ZERO",
+           "bounds"]
 
 BARY_STEP = 16  # vertex-map coefficients are kept to 1/16
 BARY_ZERO = 8  # the code of a zero coefficient
@@ -72,3 +73,9 @@ def decode_vertex_map(data: bytes, n: int, lin: np.ndarray, order: np.ndarray) -
     M = sp.csr_matrix((bary.ravel(), (rows, ids.ravel())), shape=(n, len(lin)))
     M.sum_duplicates()
     return M
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`)."""
+    return {"vertex_map": ("lzma", 14 * s["vertices"], True)} if s["connectivity"] == "original" else {}

@@ -51,7 +51,7 @@ from skingim.errors import FormatError
 from skingim.skinning.sparse import prune_weights
 
 __all__ = ["quantize_vertex_weights", "encode_vertex_weights", "decode_vertex_weights", "weights_size",
-           "MAX_INFLUENCES", "LAYOUTS", "PREVIOUS_VERTEX"]
+           "MAX_INFLUENCES", "LAYOUTS", "PREVIOUS_VERTEX", "bounds"]
 
 MAX_INFLUENCES = 4
 MAX_SYMBOL = 255  # the per-vertex symbol of layout "previous-vertex" is one byte
@@ -294,3 +294,10 @@ def decode_vertex_weights(data: bytes, n: int, K: int, bones: int, bits: int, or
     out_i[order] = idx
     out_w[order] = q / float(L)
     return out_i, out_w
+
+
+def bounds(s: dict, m: dict) -> dict[str, tuple[str, int, bool]]:
+    """The member's bound for `skingim.limits` ({member: (compression, decompressed bytes, exact)}) from the
+    declared shapes `s` (`limits.declared_shapes`)."""
+    return {"weights": ("lzma", weights_size(s["vertices"], s["influences"], s["bones"], s["weight_bits"]),
+                        False)}

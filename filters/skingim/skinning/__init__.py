@@ -1,5 +1,5 @@
 """Skinning kernels (LBS, DQS, ORCS), the texel skinner, quaternion utilities, skeleton importers and
-the skeleton JSON format, and skinning maps.
+the skeleton JSON format (the skinning maps, ISM / WSM, are the codec member `skingim.codec.maps`).
 
 All kernels are pure functions over arrays: V (n,3) rest positions, W (n,b) dense weights or
 idx, w (n,4) sparse influences, R (k,b,3,3) and T (k,b,3) per-frame bone transforms.
@@ -7,15 +7,6 @@ idx, w (n,4) sparse influences, R (k,b,3,3) and T (k,b,3) per-frame bone transfo
 
 from skingim.skinning.dqs import dqs
 from skingim.skinning.lbs import lbs
-from skingim.skinning.maps import (
-    decode_ism,
-    decode_wsm,
-    encode_ism,
-    encode_skinning_maps,
-    encode_wsm,
-    max_bones,
-    sort_influences,
-)
 from skingim.skinning.orcs import orcs, orcs_centers
 from skingim.skinning.quaternion import (
     closest_rotation,
@@ -55,13 +46,6 @@ __all__ = [
     "quat_multiply",
     "quat_normalize",
     "quat_to_matrix",
-    "encode_ism",
-    "decode_ism",
-    "encode_wsm",
-    "decode_wsm",
-    "encode_skinning_maps",
-    "sort_influences",
-    "max_bones",
     "read_tgf",
     "read_dmat",
     "read_tmat",

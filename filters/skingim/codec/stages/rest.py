@@ -30,7 +30,7 @@ import numpy as np
 
 from skingim.animation import Animation
 from skingim.codec.faces import canonical_faces, canonical_order, encode_faces
-from skingim.codec.maps import encode_map
+from skingim.codec.maps import decode_ism, decode_wsm, encode_map, encode_skinning_maps
 from skingim.codec.mask import encode_mask
 from skingim.codec.rest_mesh import encode_rest_mesh
 from skingim.codec.seam import encode_seam
@@ -50,7 +50,6 @@ from skingim.codec.vertex_weights import (
 from skingim.errors import SkingimError
 from skingim.gim import QMAX, dequantize, generate_gim, quantize
 from skingim.io.frames import frame_bounds
-from skingim.skinning.maps import decode_ism, decode_wsm, encode_skinning_maps
 from skingim.skinning.sparse import prune_weights
 from skingim.skinning.texel import TexelSkinner
 

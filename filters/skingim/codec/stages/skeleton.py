@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from skingim.animation import Animation, Skeleton
+from skingim.codec.maps import max_bones
 from skingim.codec.settings import DECOMPOSE_VERTEX_FRAMES, EncodeSettings
 from skingim.errors import SkingimError
-from skingim.skinning.maps import max_bones
 
 __all__ = ["PoseFit", "SkeletonStage", "sampled_frames", "skeleton_stage"]
 

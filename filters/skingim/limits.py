@@ -149,7 +149,8 @@ def declared_shapes(m: dict, limits: Limits | None = None) -> dict:
         if not abs(x) <= MAX_MAGNITUDE:
             raise FormatError(f"manifest {path} = {x:g} is beyond +-{MAX_MAGNITUDE:g} (decoded "
                               "positions would overflow)")
-    return (_vertex_shapes if m.get("rest_domain") == "vertices" else _gim_shapes)(m, lim)
+    shapes = _vertex_shapes if m.get("rest_domain") == "vertices" else _gim_shapes  # as Manifest reads it
+    return shapes(m, lim)
 
 
 def _gim_shapes(m: dict, lim: Limits) -> dict:
@@ -213,9 +214,9 @@ def _member_modules(domain: str) -> tuple:
         vertex_weights,
     )
 
-    if domain == "vertices":  # the Draco ``mesh`` member is bounded by its decoder's checks
-        return vertex_weights, vertex_centers, poses, corrections, basis
-    return mask, texture, seam, maps, scales, poses, faces, vertex_map, corrections
+    return {"vertices": (vertex_weights, vertex_centers, poses, corrections, basis),  # the Draco ``mesh``
+            # member is bounded by its decoder's checks of the declared counts
+            "gim": (mask, texture, seam, maps, scales, poses, faces, vertex_map, corrections)}[domain]
 
 
 def member_bounds(s: dict, m: dict, valid: int | None = None) -> dict[str, tuple[str, int, bool]]:

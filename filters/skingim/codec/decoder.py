@@ -89,11 +89,10 @@ class Decoder:
             m = self.header = Manifest.from_json(self.manifest, path)
             self.n_frames, self.fps, self.connectivity = m.video.frames, m.video.fps, m.connectivity
             self.video = self.manifest["video"]
-            self.surface = None
-            if m.rest_domain == "vertices":
-                self._open_vertices(m)
-            else:
-                self._open_gim(m)
+            # the rest package and the per-frame decoding of the file's rest domain
+            self.source = _FRAME_SOURCES[m.rest_domain](self.reader, m, self.path)
+            for name in _SOURCE_ATTRIBUTES:
+                setattr(self, name, getattr(self.source, name))
             self._check_segments()
             self.fix_domain = m.corrections.domain if m.corrections is not None else None
             self._seg: tuple | None = None  # the last segment decoded: (index, _SegmentData)
@@ -108,58 +107,6 @@ class Decoder:
             self.reader.close()
             raise
 
-    def _open_vertices(self, m: Manifest) -> None:
-        """Rest domain "vertices": the rest mesh, the vertex weights and centers; the skinner runs
-        on the input's vertices and there is no vertex map."""
-        o = m.original
-        n, b = o.vertices, m.skeleton.bones
-        X, self.faces, order, att = decode_rest_mesh_attributes(self.reader.read("mesh"), n, o.faces, o.mesh)
-        idx, w = decode_vertex_weights(self.reader.read("weights"), n, o.influences, b, o.weight_bits, order,
-                                       o.weights, self.faces)
-        self.influences = (idx, w)
-        self.surface = self._surface(o, att, order, X) if o.surface else None
-        C = None
-        if m.skinning == "orcs":
-            if m.centers == "texture":
-                if "centers" not in m.members:
-                    raise FormatError("the centers member is missing")
-                lo, size = np.asarray(m.offset, dtype=np.float64), np.asarray(m.size, dtype=np.float64)
-                C = dequantize(decode_vertex_centers(self.reader.read("centers"), n, order), lo, size)
-            else:
-                from skingim.skinning.orcs import orcs_centers
-
-                C = orcs_centers(X, self.faces, (idx, w))
-        self.basis = None  # (m, 3n) fields of the residual basis
-        if m.basis is not None:
-            B = decode_basis(self.reader.read(m.basis.member), m.basis.components, n, order)
-            self.basis = basis_fields(B, m.basis.scales)
-        self.gim = self.lin = self.map = None
-        self.rest_vertices = X
-        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
-        self.n_vertices = n
-
-    def _surface(self, o, att: dict, order, X) -> Surface:
-        """The UVs, rest normals, colours and materials of the file (`skingim.codec.surface`), `att`
-        the mesh member's attributes."""
-        sf = o.surface
-        uv = [att["uv"]] if sf["uv_sets"] >= 1 else []
-        if sf["uv_sets"] > 1:
-            uv += decode_uv_sets(self.reader.read("uv_sets"), o.vertices, sf["uv_ranges"], order,
-                                 sf["uv_bits"])
-        if (sf["uv_sets"] >= 1 and "uv" not in att) or (sf["normals"] == "carried" and "normals" not in att):
-            raise FormatError("the mesh member lacks the surface attributes the manifest declares")
-        N = None
-        if sf["normals"] == "carried":
-            N = att["normals"]
-        elif sf["normals"] is not None:
-            N = vertex_normals(X, self.faces, sf["normals"])
-        out = Surface(uv=uv, normals=N, colors=att.get("colors") if sf["colors"] else None)
-        if sf["materials"]:
-            d = decode_materials(self.reader, o.faces)
-            out.materials, out.textures, out.samplers = d["materials"], d["textures"], d["samplers"]
-            out.images, out.face_material = d["images"], d["face_material"]
-        return out
-
     def frame_normals(self, k: int, Y: np.ndarray) -> np.ndarray | None:
         """(n,3) unit normals of decoded frame k with positions Y, by the file's rule: recomputed from
         Y ("faces", "welded" over the rest positions), or the carried rest normals moved by each
@@ -171,37 +118,6 @@ class Decoder:
             return vertex_normals(Y, self.faces, sf["normals"], rest=self.rest_vertices)
         sd = self.segment(self.reader.segment_of(k))
         return skinned_normals(self.surface.normals, *self.influences, sd.R[k - sd.first])
-
-    def _open_gim(self, m: Manifest) -> None:
-        """Rest domain "gim": geometry image, skinning maps, centers, faces and vertex map."""
-        gi, ism, wsm, cor = read_rest_package(self.reader, m)
-        self.gim, self.lin = gi, gi.vertex_texels()
-        self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
-        b = m.skeleton.bones
-        idx, w = decode_ism(ism, m.map_bits), decode_wsm(wsm, m.map_bits)
-        if idx.size and idx.max() >= b:
-            raise FormatError("index skinning map refers to a bone beyond the skeleton")
-        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, self._centers(gi, X, idx, w, cor))
-        self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
-        if m.original is not None:
-            o = m.original
-            self.faces, order = decode_faces(self.reader.read("faces"), o.face_encoding, o.vertices,
-                                             o.faces)
-            self.map = decode_vertex_map(self.reader.read("vertex_map"), o.vertices, self.lin, order)
-            self.n_vertices = o.vertices
-
-    def _centers(self, gi, X, idx, w, cor):
-        """ORCS centers of rotation: the stored texture, or recomputed from the decoded rest mesh."""
-        m = self.header
-        if m.skinning != "orcs":
-            return None
-        if m.centers == "texture":
-            if cor is None:
-                raise FormatError("the centers-of-rotation texture is missing")
-            return dequantize(cor, gi.offset, gi.size)
-        from skingim.skinning.orcs import orcs_centers
-
-        return orcs_centers(X, gi.faces(), (idx, w))
 
     def _check_segments(self):
         """The container's segments against the manifest's segmentation (a cut-off file has fewer)."""
@@ -226,8 +142,7 @@ class Decoder:
             return self._seg[1]
         try:
             names = self.reader.segment(i)
-            data = _SegmentData(self.reader, i, self.header, names, self.n_vertices,
-                                0 if self.lin is None else len(self.lin))
+            data = _SegmentData(self.reader, i, self.header, names, self.n_vertices, self.source.n_texels)
         except FormatError as exc:
             msg = str(exc)
             raise FormatError(msg if msg.startswith(str(self.path)) else f"{self.path}: {msg}") from None
@@ -241,9 +156,6 @@ class Decoder:
         """(nv,3) skinned texel positions of frame k (no DT)."""
         sd = self.segment(self.reader.segment_of(k))
         return sd.skinned(self.skinner, k - sd.first)
-
-    def _out(self, Y: np.ndarray) -> np.ndarray:
-        return Y if self.map is None else self.map @ Y
 
     def frames(self, start: int = 0, stop: int | None = None, *, dt: bool = True) -> Iterator[np.ndarray]:
         """Yield the decoded frames start .. stop-1, each (n_vertices,3) float64.
@@ -262,25 +174,127 @@ class Decoder:
                 yield from self._segment_frames(sg.index, max(start, sg.first), min(stop, sg.stop), dt)
 
     def _segment_frames(self, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
-        """Frames start..stop-1 of segment i: its video is decoded from its key frame on."""
-        sd = self.segment(i)
-        if self.header.rest_domain == "vertices":  # no video: skinning, residual basis, corrections
-            fixes = sd.fixes.frames() if sd.fixes is not None else None
-            for f in range(sd.first, stop):
-                fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
-                if f >= start:
-                    Y = sd.skinned(self.skinner, f - sd.first)
-                    if sd.coefs is not None and dt:
-                        Y += (sd.coefs[f - sd.first].astype(np.float64) @ self.basis).reshape(-1, 3)
-                    if fix is not None and dt:
-                        Y[fix[0]] += fix[1]
-                    yield Y
-            return
+        """Frames start..stop-1 of segment i, by the rest domain's frame source."""
+        yield from self.source.frames(self.segment(i), i, start, stop, dt)
+
+    def close(self) -> None:
+        self.reader.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _VertexFrames:
+    """Rest domain "vertices": the rest mesh, the vertex weights and centers; the skinner runs on the
+    input's vertices; no vertex map and no video: a frame is skinning, the residual basis and the
+    corrections."""
+
+    gim = lin = map = None
+
+    def __init__(self, reader: ContainerReader, m: Manifest, path: Path):
+        o = m.original
+        n, b = o.vertices, m.skeleton.bones
+        X, self.faces, order, att = decode_rest_mesh_attributes(reader.read("mesh"), n, o.faces, o.mesh)
+        idx, w = decode_vertex_weights(reader.read("weights"), n, o.influences, b, o.weight_bits, order,
+                                       o.weights, self.faces)
+        self.influences = (idx, w)
+        self.surface = self._surface(reader, o, att, order, X) if o.surface else None
+        C = None
+        if m.skinning == "orcs":
+            if m.centers == "texture":
+                if "centers" not in m.members:
+                    raise FormatError("the centers member is missing")
+                lo, size = np.asarray(m.offset, dtype=np.float64), np.asarray(m.size, dtype=np.float64)
+                C = dequantize(decode_vertex_centers(reader.read("centers"), n, order), lo, size)
+            else:
+                from skingim.skinning.orcs import orcs_centers
+
+                C = orcs_centers(X, self.faces, (idx, w))
+        self.basis = None  # (m, 3n) fields of the residual basis
+        if m.basis is not None:
+            B = decode_basis(reader.read(m.basis.member), m.basis.components, n, order)
+            self.basis = basis_fields(B, m.basis.scales)
+        self.rest_vertices = X
+        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, C)
+        self.n_vertices, self.n_texels = n, 0
+
+    def _surface(self, reader, o, att: dict, order, X) -> Surface:
+        """The UVs, rest normals, colours and materials of the file (`skingim.codec.surface`), `att`
+        the mesh member's attributes."""
+        sf = o.surface
+        uv = [att["uv"]] if sf["uv_sets"] >= 1 else []
+        if sf["uv_sets"] > 1:
+            uv += decode_uv_sets(reader.read("uv_sets"), o.vertices, sf["uv_ranges"], order,
+                                 sf["uv_bits"])
+        if (sf["uv_sets"] >= 1 and "uv" not in att) or (sf["normals"] == "carried" and "normals" not in att):
+            raise FormatError("the mesh member lacks the surface attributes the manifest declares")
+        N = None
+        if sf["normals"] == "carried":
+            N = att["normals"]
+        elif sf["normals"] is not None:
+            N = vertex_normals(X, self.faces, sf["normals"])
+        out = Surface(uv=uv, normals=N, colors=att.get("colors") if sf["colors"] else None)
+        if sf["materials"]:
+            d = decode_materials(reader, o.faces)
+            out.materials, out.textures, out.samplers = d["materials"], d["textures"], d["samplers"]
+            out.images, out.face_material = d["images"], d["face_material"]
+        return out
+
+    def frames(self, sd: _SegmentData, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
+        """Frames start..stop-1 of segment i (decoded members `sd`)."""
+        fixes = sd.fixes.frames() if sd.fixes is not None else None
+        for f in range(sd.first, stop):
+            fix = next(fixes) if fixes is not None else None  # every frame: the prediction runs on
+            if f >= start:
+                Y = sd.skinned(self.skinner, f - sd.first)
+                if sd.coefs is not None and dt:
+                    Y += (sd.coefs[f - sd.first].astype(np.float64) @ self.basis).reshape(-1, 3)
+                if fix is not None and dt:
+                    Y[fix[0]] += fix[1]
+                yield Y
+
+
+class _GimFrames:
+    """Rest domain "gim": the geometry image, skinning maps, centers, faces and vertex map; a frame is
+    the skinned texels plus the DT video frame and the corrections (through the vertex map with
+    connectivity "original")."""
+
+    influences = basis = surface = None
+
+    def __init__(self, reader: ContainerReader, m: Manifest, path: Path):
+        self.reader, self.path, self.video = reader, path, m.video
+        self.fix_domain = m.corrections.domain if m.corrections is not None else None
+        gi, ism, wsm, cor = read_rest_package(reader, m)
+        self.gim, self.lin = gi, gi.vertex_texels()
+        self.rest_vertices = X = gi.positions().reshape(-1, 3)[self.lin]
+        b = m.skeleton.bones
+        idx, w = decode_ism(ism, m.map_bits), decode_wsm(wsm, m.map_bits)
+        if idx.size and idx.max() >= b:
+            raise FormatError("index skinning map refers to a bone beyond the skeleton")
+        self.skinner = TexelSkinner(X, idx, w, b, m.skinning, _centers(m, gi, X, idx, w, cor))
+        self.faces, self.map, self.n_vertices = gi.faces(), None, len(self.lin)
+        if m.original is not None:
+            o = m.original
+            self.faces, order = decode_faces(reader.read("faces"), o.face_encoding, o.vertices,
+                                             o.faces)
+            self.map = decode_vertex_map(reader.read("vertex_map"), o.vertices, self.lin, order)
+            self.n_vertices = o.vertices
+        self.n_texels = len(self.lin)
+
+    def _out(self, Y: np.ndarray) -> np.ndarray:
+        return Y if self.map is None else self.map @ Y
+
+    def frames(self, sd: _SegmentData, i: int, start: int, stop: int, dt: bool) -> Iterator[np.ndarray]:
+        """Frames start..stop-1 of segment i (decoded members `sd`): its video is decoded from its key
+        frame on."""
         if not dt:
             for f in range(start, stop):
                 yield self._out(sd.skinned(self.skinner, f - sd.first))
             return
-        v = self.header.video
+        v = self.video
         name = segment_member(i, v.member)
         if self.reader.size(name) == 0:  # PyAV would seek before the start of an empty member
             raise FormatError(f"{self.path}: member {name!r} is empty (no DT video frames)")
@@ -310,14 +324,24 @@ class Decoder:
             gen.close()
             stream.close()
 
-    def close(self) -> None:
-        self.reader.close()
 
-    def __enter__(self):
-        return self
+def _centers(m: Manifest, gi, X, idx, w, cor):
+    """ORCS centers of rotation: the stored texture, or recomputed from the decoded rest mesh."""
+    if m.skinning != "orcs":
+        return None
+    if m.centers == "texture":
+        if cor is None:
+            raise FormatError("the centers-of-rotation texture is missing")
+        return dequantize(cor, gi.offset, gi.size)
+    from skingim.skinning.orcs import orcs_centers
 
-    def __exit__(self, *exc):
-        self.close()
+    return orcs_centers(X, gi.faces(), (idx, w))
+
+
+_FRAME_SOURCES = {"vertices": _VertexFrames, "gim": _GimFrames}  # by the manifest's rest_domain
+# what a Decoder exposes of its frame source
+_SOURCE_ATTRIBUTES = ("faces", "skinner", "rest_vertices", "n_vertices", "surface", "gim", "lin", "map",
+                      "influences", "basis")
 
 
 class _SegmentData:

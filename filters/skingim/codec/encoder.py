@@ -33,7 +33,7 @@ from skingim.codec.manifest import Corrections, Manifest, Original, Skeleton, Vi
 from skingim.codec.scales import encode_scales
 from skingim.codec.settings import EncodeSettings
 from skingim.codec.stages.basis import train_basis
-from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
+from skingim.codec.stages.rest import GimRest, RestStage, VertexRest, quantization_box, rest_stage
 from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
 from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, segment_bounds, stream_stage
 from skingim.container import ContainerReader, ContainerWriter
@@ -107,7 +107,7 @@ def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: Res
            k_total: int, report):
     """The residual basis of the rest domain "vertices" with corrections (None otherwise) and the
     coded poses of its training segments."""
-    if rest.domain != "vertices" or box.tau is None or s.basis == "off":
+    if not isinstance(rest, VertexRest) or box.tau is None or s.basis == "off":
         return None, {}
     return train_basis(anim.P, bounds, s, box, sk, rest, anim.rest_pose, k_total, report)
 
@@ -217,13 +217,13 @@ def _finish(out_path: Path, anim: Animation, s: EncodeSettings, box, sk: Skeleto
     with ContainerReader(out_path) as r:
         summary = rate_summary(r.section_sizes(), anim.n_vertices, anim.n_faces, st.frames,
                                manifest.video.fps, r.sizes())
-    gi = rest.gi
+    rs = rest.summary(s)
     summary.update({
-        "width": 0 if gi is None else gi.width, "height": 0 if gi is None else gi.height,
-        "bones": sk.skel.n_bones, "codec": s.codec if gi is not None else None,
+        "width": rs["width"], "height": rs["height"],
+        "bones": sk.skel.n_bones, "codec": rs["codec"],
         "quality": st.quality, "skinning": sk.skinning, "connectivity": s.connectivity,
         "rest_domain": rest.domain, "rest_domain_reason": rest.reason,
-        "texels": 0 if rest.lin is None else len(rest.lin),
+        "texels": rs["texels"],
         "seconds_static": seconds_static, "seconds_decompose": sk.seconds,
         "frames_per_second_encode": st.frames / max(st.seconds, 1e-9),
         "max_texel_error_pct": s.threshold_pct, "dt": st.dt, "output": str(out_path)})
@@ -264,7 +264,7 @@ def segment_header(seg) -> bytes:
 
 def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage,
               st: StreamStage) -> Manifest:
-    gi, k, fps = rest.gi, st.frames, _fps(anim)
+    k, fps = st.frames, _fps(anim)
     common = dict(  # the fields both rest domains fill alike
         offset=[float(x) for x in box.lo], size=[float(x) for x in box.size],
         skeleton=_skeleton(sk.skel, sk.source), skinning=sk.skinning,
@@ -274,15 +274,33 @@ def _manifest(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: 
         members=list(rest.members) + (["basis"] if st.basis is not None else []),
         segment_frames=st.segments[0].frames, segment_count=len(st.segments),
         corrections=None if st.fix_info is None else Corrections(**st.fix_info))
-    if rest.domain == "vertices":  # no geometry image, no DT video (see `skingim.codec.manifest`)
-        meta = {"tool": "skingim", "skeleton_source": sk.source}
-        if st.basis is not None:  # the estimated bytes of each component count tried
-            meta["basis_search"] = st.basis.estimate
-        return Manifest(
-            gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
-            map_bits=0, video=Video("", "", None, (0, 0), k, fps), dt=False, connectivity="original",
-            original=Original(**rest.original), metadata=meta,
-            rest_domain="vertices", basis=None if st.basis is None else st.basis.info, **common)
+    return _rest_manifest(rest, s, sk, st, common)
+
+
+@functools.singledispatch
+def _rest_manifest(rest, s: EncodeSettings, sk: SkeletonStage, st: StreamStage, common: dict) -> Manifest:
+    """The manifest of a rest domain, `common` its fields that both domains fill alike."""
+    raise TypeError(f"no manifest for {type(rest).__name__}")
+
+
+@_rest_manifest.register
+def _(rest: VertexRest, s: EncodeSettings, sk: SkeletonStage, st: StreamStage, common: dict) -> Manifest:
+    # no geometry image, no DT video (see `skingim.codec.manifest`)
+    k, fps = common["source"]["frames"], common["source"]["fps"]
+    meta = {"tool": "skingim", "skeleton_source": sk.source}
+    if st.basis is not None:  # the estimated bytes of each component count tried
+        meta["basis_search"] = st.basis.estimate
+    return Manifest(
+        gim={}, position_bits=int(rest.original["position_bits"]), strip_triangles=0, excluded_cells=0,
+        map_bits=0, video=Video("", "", None, (0, 0), k, fps), dt=False, connectivity="original",
+        original=Original(**rest.original), metadata=meta,
+        rest_domain="vertices", basis=None if st.basis is None else st.basis.info, **common)
+
+
+@_rest_manifest.register
+def _(rest: GimRest, s: EncodeSettings, sk: SkeletonStage, st: StreamStage, common: dict) -> Manifest:
+    gi = rest.gi
+    k, fps = common["source"]["frames"], common["source"]["fps"]
     return Manifest(
         gim={**gi.main_dict(), "seam": None, "chart_stretch": []},  # the stretch is a report
         position_bits=s.gim_position_bits(), strip_triangles=int(len(gi.strip)),

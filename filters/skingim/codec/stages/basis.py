@@ -170,7 +170,7 @@ def train_basis(P, bounds: list, s, box, sk, rest, V: np.ndarray, k_total: int,
     from skingim.codec.stages.stream import coded_segment, pose_coding
 
     chosen = training_segments(bounds, len(V))
-    coding = pose_coding(s, sk, V, True)
+    coding = pose_coding(s, sk, V, rest)
     cache, res = {}, []
     for i, (a, b) in enumerate(chosen):
         cache[a] = coded_segment(sk, rest, a, np.asarray(P[a:b], dtype=np.float64), coding)

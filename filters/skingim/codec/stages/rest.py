@@ -25,6 +25,7 @@ Rest domain "gim" - geometry image, skinning maps, centers, vertex map:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -53,7 +54,8 @@ from skingim.io.frames import frame_bounds
 from skingim.skinning.sparse import prune_weights
 from skingim.skinning.texel import TexelSkinner
 
-__all__ = ["Box", "RestStage", "quantization_box", "rest_stage", "vertex_position_bits"]
+__all__ = ["Box", "RestStage", "VertexRest", "GimRest", "quantization_box", "rest_stage",
+           "vertex_position_bits"]
 
 # rest domain "vertices": the rest positions' largest quantization error, share of the correction
 # threshold (`vertex_position_bits`; the smallest total on horse_gallop and elastic_cow at 0.3, 0.1
@@ -74,20 +76,82 @@ class Box:
     tau: float | None  # correction threshold, absolute (None: no corrections)
 
 
-@dataclass
-class RestStage:
-    gi: object | None  # GeometryImage as the decoder rebuilds it (None: rest domain "vertices")
-    width: int | None
-    lin: np.ndarray | None  # (nv,) texel index of every reconstruction vertex
-    Fv: np.ndarray | None  # (nv,3) source vertices of each texel's triangle
-    bary: np.ndarray | None  # (nv,3) their barycentrics
-    skinner: TexelSkinner  # skins the texels, or the input's vertices (rest domain "vertices")
+class RestStage(Protocol):
+    """What the stream stage, the basis and the encoder ask of a rest package, in either rest
+    domain (`VertexRest`, `GimRest`)."""
+
+    domain: ClassVar[str]  # the manifest's ``rest_domain``
+    skinner: TexelSkinner  # skins the reconstruction's vertices (texels, or the input's vertices)
     members: dict  # rest member name -> bytes, in container order (absent members left out)
-    Mv: object | None  # (n, nv) decoded vertex map (connectivity "original", rest domain "gim")
     original: dict | None  # the manifest's "original" section
-    domain: str = "gim"  # the rest domain: "gim" or "vertices"
-    order: np.ndarray | None = None  # rest domain "vertices": the mesh member's traversal order
-    reason: str = ""  # why this rest domain was taken (the encode summary's "rest_domain_reason")
+    reason: str  # why this rest domain was taken (the encode summary's "rest_domain_reason")
+
+    def target(self, P: np.ndarray) -> np.ndarray:
+        """(nv,3) what the reconstruction's vertices should be in a frame of input positions P (n,3)."""
+
+    def pose_bits(self, s: EncodeSettings) -> int:
+        """Bits of the poses."""
+
+    def correction_domain(self) -> str:
+        """The corrections' ``domain``: "vertex" (output vertices) or "texel"."""
+
+    def summary(self, s: EncodeSettings) -> dict:
+        """The encode summary's fields of the rest package (width, height, codec, texels)."""
+
+
+@dataclass
+class VertexRest:
+    """Rest domain "vertices": the input's rest mesh (Draco), weights and centers; the skinner runs on
+    the input's vertices (no geometry image, no video)."""
+
+    skinner: TexelSkinner
+    members: dict
+    original: dict
+    order: np.ndarray  # (n,) the mesh member's traversal order
+    reason: str = ""
+    domain: ClassVar[str] = "vertices"
+
+    def target(self, P: np.ndarray) -> np.ndarray:
+        return np.asarray(P, dtype=np.float64)
+
+    def pose_bits(self, s: EncodeSettings) -> int:
+        return s.resolved_pose_bits(True)
+
+    def correction_domain(self) -> str:
+        return "vertex"
+
+    def summary(self, s: EncodeSettings) -> dict:
+        return {"width": 0, "height": 0, "codec": None, "texels": 0}
+
+
+@dataclass
+class GimRest:
+    """Rest domain "gim": the geometry image, skinning maps, centers texture and (connectivity
+    "original") the vertex map; the skinner runs on the texels."""
+
+    gi: object  # GeometryImage as the decoder rebuilds it
+    width: int
+    lin: np.ndarray  # (nv,) texel index of every reconstruction vertex
+    Fv: np.ndarray  # (nv,3) source vertices of each texel's triangle
+    bary: np.ndarray  # (nv,3) their barycentrics
+    skinner: TexelSkinner
+    members: dict
+    Mv: object | None  # (n, nv) decoded vertex map (connectivity "original")
+    original: dict | None
+    reason: str = ""
+    domain: ClassVar[str] = "gim"
+
+    def target(self, P: np.ndarray) -> np.ndarray:
+        return np.einsum("nc,nca->na", self.bary, P[self.Fv])
+
+    def pose_bits(self, s: EncodeSettings) -> int:
+        return s.resolved_pose_bits(False)
+
+    def correction_domain(self) -> str:
+        return "vertex" if self.Mv is not None else "texel"
+
+    def summary(self, s: EncodeSettings) -> dict:
+        return {"width": self.gi.width, "height": self.gi.height, "codec": s.codec, "texels": len(self.lin)}
 
 
 def quantization_box(anim: Animation, s: EncodeSettings) -> Box:
@@ -172,7 +236,7 @@ def vertex_position_bits(box: Box, s: EncodeSettings) -> int:
     return 16
 
 
-def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
+def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> VertexRest:
     """Rest domain "vertices": the rest mesh (Draco), the vertex weights and the centers, decoded
     again; the skinner runs on the input's vertices. Raises ValueError when Draco does not keep
     the mesh as it is."""
@@ -208,7 +272,7 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
     original = {"vertices": n, "faces": int(len(F)), "mesh": layout, "position_bits": q,
                 "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX, "surface": surface}
     report(4, 4, "static done")
-    return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices", order)
+    return VertexRest(skinner, members, original, order)
 
 
 def _surface_attributes(sf, V, F, s: EncodeSettings) -> tuple[dict, dict | None]:
@@ -275,7 +339,7 @@ def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, 
     return rest
 
 
-def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
+def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> GimRest:
     """Rest domain "gim": geometry image, skinning maps, centers texture, vertex map."""
     F = np.asarray(anim.F, dtype=np.int64)
     V = np.asarray(anim.rest_pose, dtype=np.float64)
@@ -325,5 +389,5 @@ def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, r
                "mcgim": encode_texture(*split_texels(Qt, gi)), "ism": encode_map(ism), "wsm": encode_map(wsm),
                "cor": cor, **members}
     report(4, 4, "static done")
-    return RestStage(gi, width, lin, Fv, bary, skinner, {k: v for k, v in ordered.items() if v is not None},
-                     Mv, original)
+    return GimRest(gi, width, lin, Fv, bary, skinner, {k: v for k, v in ordered.items() if v is not None},
+                   Mv, original)

@@ -38,6 +38,7 @@ the stream without a DT video (a constant image; skinning plus corrections) is o
 
 from __future__ import annotations
 
+import functools
 import io
 import tempfile
 import time
@@ -49,7 +50,7 @@ from skingim.codec.basis import encode_coefs
 from skingim.codec.corrections import FIX_STEP, encode_corrections
 from skingim.codec.poses import decode_poses, encode_poses
 from skingim.codec.settings import EncodeSettings
-from skingim.codec.stages.rest import Box, RestStage
+from skingim.codec.stages.rest import Box, GimRest, RestStage, VertexRest
 from skingim.errors import SkingimError
 from skingim.video import CODECS, decode_video, encode_video, fill_invalid
 
@@ -141,11 +142,7 @@ class SegmentResiduals:
         if self._res is None:
             self._res = [None] * len(self.P)
         if self._res[i] is None:
-            if self.rest.domain == "vertices":
-                target = np.asarray(self.P[i], dtype=np.float64)
-            else:
-                target = np.einsum("nc,nca->na", self.rest.bary, self.P[i][self.rest.Fv])
-            self._res[i] = target - self.skinned(i)
+            self._res[i] = self.rest.target(self.P[i]) - self.skinned(i)
         return self._res[i]
 
 
@@ -178,7 +175,7 @@ def _scales(seg: SegmentResiduals, s: EncodeSettings, box: Box, use_dt: bool) ->
     return out
 
 
-def _dt_images(seg: SegmentResiduals, rest: RestStage, scales: np.ndarray, use_dt: bool):
+def _dt_images(seg: SegmentResiduals, rest: GimRest, scales: np.ndarray, use_dt: bool):
     """The segment's DT video frames (H,W,3) in [0,1]."""
     gi, lin = rest.gi, rest.lin
     H, W = gi.height, gi.width
@@ -192,7 +189,7 @@ def _dt_images(seg: SegmentResiduals, rest: RestStage, scales: np.ndarray, use_d
         yield fill_invalid(img.reshape(H, W, 3), gi.valid)
 
 
-def _corrections(seg: SegmentResiduals, rest: RestStage, s: EncodeSettings, box: Box, scales,
+def _corrections(seg: SegmentResiduals, rest: GimRest, s: EncodeSettings, box: Box, scales,
                  video: bytes) -> bytes:
     """Closed-loop corrections of a segment: decode its video as the decoder will and correct the
     texels (the output vertices with connectivity "original") whose error exceeds tau."""
@@ -234,10 +231,10 @@ def _vertex_stream(seg: SegmentResiduals, box: Box, basis) -> tuple[bytes | None
     return coefs, encode_corrections(out, k, seg.P.shape[1])
 
 
-def pose_coding(s: EncodeSettings, sk, V: np.ndarray, vertex_domain: bool) -> tuple[int, np.ndarray]:
+def pose_coding(s: EncodeSettings, sk, V: np.ndarray, rest: RestStage) -> tuple[int, np.ndarray]:
     """(bits, bone centers) every segment's poses are coded with (the basis training and the stream
     stage code alike, so the stream stage can reuse the training's segments)."""
-    return s.resolved_pose_bits(vertex_domain), bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
+    return rest.pose_bits(s), bone_centers(sk.skel.W, np.asarray(V, dtype=np.float64))
 
 
 def coded_segment(sk, rest: RestStage, a: int, P: np.ndarray, coding: tuple[int, np.ndarray],
@@ -266,6 +263,51 @@ def _candidates(s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
     return cands
 
 
+@functools.singledispatch
+def _segment_candidates(rest, s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
+    """(DT video on, quality) pairs each segment is coded with, by rest domain."""
+    raise TypeError(f"no stream coding for {type(rest).__name__}")
+
+
+@_segment_candidates.register
+def _(rest: VertexRest, s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
+    return [(False, None)]  # skinning, basis and corrections: no video
+
+
+@_segment_candidates.register
+def _(rest: GimRest, s: EncodeSettings, box: Box) -> list[tuple[bool, int | None]]:
+    return _candidates(s, box)
+
+
+@functools.singledispatch
+def _code_segment(rest, seg: SegmentResiduals, s: EncodeSettings, box: Box, cand: tuple, fps: float, basis,
+                  seg_scales: dict) -> tuple:
+    """(DT scales, DT video, corrections, basis coefficients) of a segment for one candidate (each
+    None when the rest domain or the settings have none), by rest domain."""
+    raise TypeError(f"no stream coding for {type(rest).__name__}")
+
+
+@_code_segment.register
+def _(rest: VertexRest, seg: SegmentResiduals, s: EncodeSettings, box: Box, cand: tuple, fps: float, basis,
+      seg_scales: dict) -> tuple:
+    coefs, fix = _vertex_stream(seg, box, basis)
+    return None, None, fix, coefs
+
+
+@_code_segment.register
+def _(rest: GimRest, seg: SegmentResiduals, s: EncodeSettings, box: Box, cand: tuple, fps: float, basis,
+      seg_scales: dict) -> tuple:
+    use_dt, q = cand
+    if use_dt not in seg_scales:  # the same for every quality
+        seg_scales[use_dt] = _scales(seg, s, box, use_dt)
+    scales = seg_scales[use_dt]
+    with io.BytesIO() as fh:
+        encode_video(_dt_images(seg, rest, scales, use_dt), s.codec, q, fps, out=fh)
+        video = fh.getvalue()
+    fix = _corrections(seg, rest, s, box, scales, video) if box.tau is not None else None
+    return scales, video, fix, None
+
+
 def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np.ndarray, fps: float,
                  report, total: int | None = None, basis=None,
                  pose_cache: dict | None = None) -> StreamStage:
@@ -282,9 +324,8 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
     pose_cache : {first frame: `coded_segment` result} of segments already coded (the basis training)
     """
     t0 = time.perf_counter()
-    vertices = rest.domain == "vertices"  # skinning plus corrections, no video
-    cands = [(False, None)] if vertices else _candidates(s, box)
-    coding = pose_coding(s, sk, V, vertices)
+    cands = _segment_candidates(rest, s, box)
+    coding = pose_coding(s, sk, V, rest)
     spools = {c: _Spool() for c in cands}
     segs = {c: [] for c in cands}
     nbytes = dict.fromkeys(cands, 0)
@@ -295,24 +336,13 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
                 raise ValueError(f"segment starts at frame {a}, expected {k}")
             pose_bytes, header, seg = coded_segment(sk, rest, a, P, coding, pose_cache)
             seg_scales = {}  # use_dt -> the segment's DT scales (the same for every quality)
-            for use_dt, q in cands:
-                sp = spools[(use_dt, q)]
-                coefs = None
-                if vertices:
-                    scales, video = None, None
-                    coefs, fix = _vertex_stream(seg, box, basis)
-                else:
-                    if use_dt not in seg_scales:
-                        seg_scales[use_dt] = _scales(seg, s, box, use_dt)
-                    scales = seg_scales[use_dt]
-                    with io.BytesIO() as fh:
-                        encode_video(_dt_images(seg, rest, scales, use_dt), s.codec, q, fps, out=fh)
-                        video = fh.getvalue()
-                    fix = _corrections(seg, rest, s, box, scales, video) if box.tau is not None else None
-                segs[(use_dt, q)].append(StreamSegment(
+            for cand in cands:
+                sp = spools[cand]
+                scales, video, fix, coefs = _code_segment(rest, seg, s, box, cand, fps, basis, seg_scales)
+                segs[cand].append(StreamSegment(
                     a, len(P), pose_bytes, header, scales, sp, None if video is None else sp.put(video),
                     None if fix is None else sp.put(fix), coefs))
-                nbytes[(use_dt, q)] += len(video or b"") + len(fix or b"")
+                nbytes[cand] += len(video or b"") + len(fix or b"")
             k += len(P)
             report(k, max(k, total or 0), "DT frames")
     except BaseException:
@@ -333,6 +363,6 @@ def stream_stage(frames, s: EncodeSettings, box: Box, sk, rest: RestStage, V: np
     common = {key: v for key, v in first.items() if key in COMMON_POSE_KEYS}
     fix_info = None if box.tau is None else {
         "member": "dt_fix", "step": box.tau * FIX_STEP, "threshold": box.tau,
-        "domain": "vertex" if rest.Mv is not None or vertices else "texel", "prediction": "previous-frame"}
+        "domain": rest.correction_domain(), "prediction": "previous-frame"}
     return StreamStage(segs[best], common, fix_info, quality, bool(use_dt), search,
                        time.perf_counter() - t0, k, basis)

@@ -89,18 +89,28 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     report = progress or null_progress
     _check_output(Path(out_path))
     check_animation(anim)  # the checks of every entry point; messages name anim.source
+    return _pipeline(anim, Path(out_path), s, report, decompose_params, lambda per: frame_blocks(anim.P, per),
+                     _fps(anim), anim.n_frames)
+
+
+def _pipeline(anim: Animation, out_path: Path, s: EncodeSettings, report, decompose_params, blocks,
+              fps: float, k_total: int | None, open_ended: bool = False) -> dict:
+    """The stages both entry points run: skeleton, rest package, residual basis, stream, container.
+
+    `anim` holds the frames the static stages are fitted on (all of them, or the first frames of
+    `encode_stream`); ``blocks(per)`` gives the stream's (first, (f,n,3)) segment blocks of `per`
+    frames; `k_total` is the frame count when known (None: open-ended)."""
     t0 = time.perf_counter()
     box = quantization_box(anim, s)
-    sk = skeleton_stage(anim, s, report, decompose_params)
+    sk = skeleton_stage(anim, s, report, decompose_params, open_ended=open_ended)
     rest = rest_stage(anim, s, box, sk, report)
-    fps = _fps(anim)
-    per = s.segment_frames(fps, anim.n_frames)
+    per = s.segment_frames(fps, 1 << 62 if k_total is None else k_total)
+    # the basis from the frames in `anim` (open-ended: the first frames, their bytes not scaled)
     basis, cache = _basis(anim, s, box, sk, rest, segment_bounds(anim.n_frames, per), anim.n_frames, report)
     seconds_static = time.perf_counter() - t0
-    blocks = frame_blocks(anim.P, per)
-    st = stream_stage(blocks, s, box, sk, rest, anim.rest_pose, fps, report, total=anim.n_frames,
-                      basis=basis, pose_cache=cache)
-    return _finish(Path(out_path), anim, s, box, sk, rest, st, seconds_static)
+    st = stream_stage(blocks(per), s, box, sk, rest, anim.rest_pose, fps, report, total=k_total, basis=basis,
+                      pose_cache=cache)
+    return _finish(out_path, anim, s, box, sk, rest, st, seconds_static)
 
 
 def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: RestStage, bounds: list,
@@ -162,18 +172,11 @@ def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = Non
     del head_list
     head.fps, head.name = float(fps), name or "stream"
     require_surface(head.rest_pose, head.F, "encode_stream")
-    t0 = time.perf_counter()
-    box = quantization_box(head, s)
-    sk = skeleton_stage(head, s, report, decompose_params, open_ended=True)
-    rest_st = rest_stage(head, s, box, sk, report)
-    per = s.segment_frames(head.fps, 1 << 62)
-    # the basis from the first frames (the length is not known: their bytes are not scaled)
-    basis, cache = _basis(head, s, box, sk, rest_st, segment_bounds(head.n_frames, per), head.n_frames,
-                          report)
-    seconds_static = time.perf_counter() - t0
-    st = stream_stage(_stream_blocks(head.P, it, per, head.n_vertices), s, box, sk, rest_st, head.rest_pose,
-                      head.fps, report, basis=basis, pose_cache=cache)
-    return _finish(Path(out_path), head, s, box, sk, rest_st, st, seconds_static)
+    def blocks(per: int):  # the first frames, then the iterable's
+        return _stream_blocks(head.P, it, per, head.n_vertices)
+
+    return _pipeline(head, Path(out_path), s, report, decompose_params, blocks, head.fps, None,
+                     open_ended=True)
 
 
 def _stream_blocks(first: np.ndarray, rest_iter, per: int, n: int):

@@ -3,6 +3,7 @@
 * no import cycle between skingim modules, counting imports inside functions too;
 * no module imports another module's underscore names (private modules only from their package);
 * the encoder and the decoder's constructor fit on one screen; no function reads ``locals()``;
+* a package-wide function length budget (`MAX_FUNCTION_LINES`) with a shrinking allowance list;
 * every encoder option is declared once: `skingim encode --help`, the encode filter's parameters
   and `EncodeSettings` list the same options with the same defaults.
 """
@@ -187,3 +188,60 @@ def test_the_datasets_path_has_one_home():
         if path != PKG / "datasets.py":
             text = path.read_text(encoding="utf-8")
             assert needle not in text and "SKINGIM" + "_DATASETS\"" not in text, path
+
+
+MAX_FUNCTION_LINES = 80  # def line to last line, docstring included
+# Functions over the budget, by "module:qualname", each with why it is still long. The test fails on a
+# new function over the budget and on an entry that is no longer over it (so the list only shrinks).
+LONG_FUNCTIONS = {
+    # gim.py is being split into the package skingim/gim/ of named steps (issue #25): these move there
+    "skingim.gim:_build": "the geometry image in one pass: charts, parametrization, packing, sampling, seam",
+    "skingim.gim:_triangulate_strips": "the seam strip triangulation between the charts' boundaries",
+    "skingim.gim:_repair_strip": "the seam strip's repair of flipped and missing triangles",
+    # readers and writers of external formats: one walk over the file's structure each
+    "skingim.io.gltf:_meshes": "glTF: nodes, primitives, skins and morph targets of one document",
+    "skingim.io.gltf:_bake": "glTF: the skinned and morphed frames sampled from the animations",
+    "skingim.io.usd:_read": "USD: the stage's meshes, skeleton and time samples in one traversal",
+    "skingim.io.alembic:_read": "Alembic: the archive's polymeshes and their samples in one traversal",
+    "skingim.io.fbx:_read": "FBX (inside Blender): the scene's meshes, armature and frames",
+    "skingim.io:load_animation": "the dispatch on the input's format, one branch per format (its messages "
+                                 "change with the commands work of issue #25)",
+    "skingim.export.gltf:gltf_document": "the exported glTF document written field by field",
+    "skingim.export.usd:write_usd": "the exported USD stage written prim by prim",
+    "skingim.commands.view:make_handler": "the player server's request handler class, a closure over the "
+                                          "served file (the commands work of issue #25 changes it)",
+}
+
+
+def _function_lengths():
+    """{"module:qualname": lines} of every function of the package (methods and nested ones too)."""
+    out = {}
+
+    def walk(node, module: str, prefix: str):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out[f"{module}:{prefix}{child.name}"] = child.end_lineno - child.lineno + 1
+                walk(child, module, f"{prefix}{child.name}.")
+            elif isinstance(child, ast.ClassDef):
+                walk(child, module, f"{prefix}{child.name}.")
+            else:
+                walk(child, module, prefix)
+
+    for name, path in MODULES.items():
+        walk(ast.parse(path.read_text(encoding="utf-8")), name, "")
+    return out
+
+
+def test_the_length_budget_sees_methods_and_nested_functions():
+    lengths = _function_lengths()
+    assert lengths["skingim.codec.decoder:Decoder.__init__"] > 10
+    assert lengths["skingim.codec.encoder:one_thread.wrapper"] == 3
+    assert lengths["skingim.gim:_build"] > MAX_FUNCTION_LINES  # a real long one is seen
+
+
+def test_no_function_is_over_the_length_budget():
+    long = {q: n for q, n in _function_lengths().items() if n > MAX_FUNCTION_LINES}
+    new = {q: n for q, n in long.items() if q not in LONG_FUNCTIONS}
+    assert not new, f"over {MAX_FUNCTION_LINES} lines (split them, or list them with a reason): {new}"
+    stale = sorted(set(LONG_FUNCTIONS) - set(long))
+    assert not stale, f"no longer over the budget or gone, remove from LONG_FUNCTIONS: {stale}"

@@ -52,16 +52,7 @@ def orcs_centers(
     -------
     C : (n,3) float64 centers of rotation
     """
-    if isinstance(W, tuple):
-        idx, w = W
-        idx = np.asarray(idx, dtype=np.int64)
-        W = sparse_to_dense(idx, w, int(idx.max()) + 1 if idx.size else 1)
-    V, W = check_vw(V, W)
-    F = np.asarray(F, dtype=np.int64)
-    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
-        raise SkingimError(f"F must be (m,3) indices into {len(V)} vertices, got shape {F.shape}")
-    if not sigma > 0:
-        raise SkingimError(f"sigma must be > 0, got {sigma}")
+    V, F, W = _checked(V, F, W, sigma)
     n, b = W.shape
     X = V[F]  # (m,3,3)
     area = 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
@@ -89,19 +80,7 @@ def orcs_centers(
             progress(count, len(pairs), f"bones {j},{k}")
         if iv.size == 0 or it.size == 0:
             continue
-        tj, tk = Wt[it, j], Wt[it, k]
-        rhs_p = rhs[it] * (tj * tk)[:, None]
-        step = max(1, _BLOCK // it.size)
-        for s in range(0, iv.size, step):
-            ib = iv[s : s + step]
-            vj, vk = W[ib, j], W[ib, k]
-            d = np.multiply.outer(vj, tk)
-            d -= np.multiply.outer(vk, tj)
-            d *= d
-            d *= -inv_s2
-            np.exp(d, out=d)
-            # The factor 2 counts (j,k) and (k,j); it cancels in the ratio but keeps s as defined.
-            acc[ib] += (2.0 * vj * vk)[:, None] * (d @ rhs_p)
+        _add_pair(acc, W, Wt, rhs, j, k, iv, it, inv_s2)
     if progress is not None:
         progress(len(pairs), len(pairs), "done")
 
@@ -132,3 +111,36 @@ def orcs(V: np.ndarray, W: np.ndarray, R: np.ndarray, T: np.ndarray, C: np.ndarr
     P : (k,n,3) float64 skinned positions
     """
     return skin_dense(V, W, R, T, "orcs", np.asarray(C, dtype=np.float64))
+
+
+def _checked(V, F, W, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`orcs_centers`' inputs checked: V (n,3) float64, F (m,3) int64, W (n,b) dense weights."""
+    if isinstance(W, tuple):
+        idx, w = W
+        idx = np.asarray(idx, dtype=np.int64)
+        W = sparse_to_dense(idx, w, int(idx.max()) + 1 if idx.size else 1)
+    V, W = check_vw(V, W)
+    F = np.asarray(F, dtype=np.int64)
+    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= len(V))):
+        raise SkingimError(f"F must be (m,3) indices into {len(V)} vertices, got shape {F.shape}")
+    if not sigma > 0:
+        raise SkingimError(f"sigma must be > 0, got {sigma}")
+    return V, F, W
+
+
+def _add_pair(acc, W, Wt, rhs, j: int, k: int, iv, it, inv_s2: float) -> None:
+    """Add bone pair (j,k)'s terms to acc (n,4) for the vertices iv and triangles it sharing it, in
+    blocks of at most _BLOCK vertex-triangle products."""
+    tj, tk = Wt[it, j], Wt[it, k]
+    rhs_p = rhs[it] * (tj * tk)[:, None]
+    step = max(1, _BLOCK // it.size)
+    for s in range(0, iv.size, step):
+        ib = iv[s : s + step]
+        vj, vk = W[ib, j], W[ib, k]
+        d = np.multiply.outer(vj, tk)
+        d -= np.multiply.outer(vk, tj)
+        d *= d
+        d *= -inv_s2
+        np.exp(d, out=d)
+        # The factor 2 counts (j,k) and (k,j); it cancels in the ratio but keeps s as defined.
+        acc[ib] += (2.0 * vj * vk)[:, None] * (d @ rhs_p)

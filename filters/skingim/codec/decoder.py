@@ -76,6 +76,9 @@ class Decoder:
     n_frames, n_vertices (output), fps, manifest (the stored dict), header (`Manifest`), connectivity
     rest_vertices : (nv,3) decoded rest positions of the reconstruction's vertices
     surface : `skingim.animation.Surface` (UVs, rest normals, colours, materials) or None
+    source : the rest domain's frame source (`_VertexFrames` or `_GimFrames`), which decodes the rest
+        package and every frame; gim, lin, map (rest domain "gim") and influences, basis ("vertices")
+        are its attributes, None in the other domain
     """
 
     def __init__(self, path):

@@ -200,7 +200,6 @@ LONG_FUNCTIONS = {
     "skingim.gim:_repair_strip": "the seam strip's repair of flipped and missing triangles",
     # readers and writers of external formats: one walk over the file's structure each
     "skingim.io.gltf:_meshes": "glTF: nodes, primitives, skins and morph targets of one document",
-    "skingim.io.gltf:_bake": "glTF: the skinned and morphed frames sampled from the animations",
     "skingim.io.usd:_read": "USD: the stage's meshes, skeleton and time samples in one traversal",
     "skingim.io.alembic:_read": "Alembic: the archive's polymeshes and their samples in one traversal",
     "skingim.io.fbx:_read": "FBX (inside Blender): the scene's meshes, armature and frames",

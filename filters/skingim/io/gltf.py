@@ -318,8 +318,8 @@ def load_gltf(path, fps: float = 30.0, animation: int = 0) -> Animation:
         raise FormatError(f"{name}: malformed glTF ({type(exc).__name__}: {exc})") from None
 
 
-def _bake(doc: _Doc, fps: float, animation: int) -> Animation:
-    g = doc.g
+def _node_order(g) -> tuple[np.ndarray, list[int]]:
+    """(parent (nodes,) int64, -1 for a root; the scene's nodes depth first, parents before children)."""
     nn = len(g.nodes)
     parent = np.full(nn, -1, dtype=np.int64)
     for i, node in enumerate(g.nodes):
@@ -336,6 +336,13 @@ def _bake(doc: _Doc, fps: float, animation: int) -> Animation:
         i = stack.pop()
         order.append(i)
         stack.extend(reversed(g.nodes[i].children or []))
+    return parent, order
+
+
+def _bake(doc: _Doc, fps: float, animation: int) -> Animation:
+    g = doc.g
+    nn = len(g.nodes)
+    parent, order = _node_order(g)
 
     # Static local transforms as TRS (matrix nodes are not animatable, kept as matrices).
     t0 = np.zeros((nn, 3))

@@ -292,7 +292,9 @@ def job_decomp(dataset: str, frames: int | None = None, bones: int | None = None
 def job_ours(dataset: str, frames: int | None = None, width: int | None = None, codec: str | None = None,
              quality: int | None = None, connectivity: str = "gim", corrections: bool = True,
              all_frames: bool = False, skinning_only: bool = False, keep_frame: int | None = None,
-             target_error: float | None = None, bones: int | None = None, dt: str | None = None) -> dict:
+             target_error: float | None = None, bones: int | None = None, dt: str | None = None,
+             vertex_order: str | None = None) -> dict:
+    from skingim.codec.vertex_order import renumber, source_order
     from skingim.container import ContainerReader
     from skingim.decoder import Decoder
     from skingim.encoder import encode_animation
@@ -317,6 +319,8 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         kw["target_error"] = float(target_error)
     if not corrections:
         kw["max_texel_error"] = None
+    if vertex_order is not None:
+        kw["vertex_order"] = vertex_order
     out: dict = {}
     with tempfile.TemporaryDirectory(prefix="skingim-repro-") as tmp:
         path = Path(tmp) / "x.sgim"
@@ -331,6 +335,9 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         wide = summary["width"] >= 512
         ids = np.arange(a.n_frames) if all_frames else hd_frame_ids(a.n_frames, wide)
         with Decoder(path) as d:
+            order = source_order(a, d.manifest)  # vertex order "traversal": the output's numbering
+            if order is not None:
+                a = renumber(a, order)
             # the DT's members of every segment ("s<i>/dt_video", ...)
             dt_members = {"dt_video", "dt_scales", "dt_fix"}
             out["bytes_dt"] = int(sum(v for x, v in sizes.items() if x.rsplit("/", 1)[-1] in dt_members))
@@ -536,6 +543,9 @@ def plan(datasets, frames: int | None = None) -> tuple[list, list]:
         for c in CONNECTIVITIES:
             for t in TARGETS:
                 p2.append(("ours", {**base, "connectivity": c, "target_error": t}))
+        for t in TARGETS:  # the output numbered as the baselines number theirs (Draco's order)
+            p2.append(("ours", {**base, "connectivity": "original", "target_error": t,
+                                "vertex_order": "traversal"}))
         for b in DRACO_BITS:
             p1.append(("draco", {**base, "bits": b}))
         p1.append(("pca", {**base, "components": list(PCA_COMPONENTS), "bits": list(PCA_BITS)}))

@@ -31,7 +31,11 @@ QUOTED = {
 # the error bounds of the summary: largest HD of any measured frame (% of that frame's diagonal)
 BOUND_KEY = "hd_max_max_pct"
 BOUNDS = (0.3, 0.1, 0.03)
-OURS_CURVES = {"original": "ours: original mesh (--target-error)", "gim": "ours: gim mesh (--target-error)"}
+OURS_CURVES = {"original": "ours: original mesh (--target-error)",
+               "traversal": "ours: original mesh, traversal order (--target-error --vertex-order traversal)",
+               "gim": "ours: gim mesh (--target-error)"}
+# short names of our curves in the headline table
+OURS_SHORT = {"original": "ours original", "traversal": "ours traversal order", "gim": "ours gim"}
 # the baseline families of the summary (groups of `collect`)
 OTHERS = ("Draco per frame (q7-q14)", "decomposition + residual (6-12 bit)", "PCA (Alexa & Mueller, CoDDyaC)",
           "SMA (James & Twigg 2005)")
@@ -56,6 +60,8 @@ def _ours_row(ds, params, res, anim) -> dict:
                and params.get("connectivity", "gim") == "gim" and params.get("corrections", True))
     if params.get("bones") is not None:
         group = f"ours: {params['bones']} bones, DT on (paper setting, W={params.get('width')})"
+    elif params.get("target_error") is not None and params.get("vertex_order") == "traversal":
+        group = OURS_CURVES["traversal"]
     elif params.get("target_error") is not None:
         group = OURS_CURVES[params.get("connectivity", "gim")]
     elif default:
@@ -547,11 +553,11 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
         rat = [_fmt(h[f"ratio_{c}"]) if h[f"ratio_{c}"] is not None else "-" for c in OURS_CURVES]
         h_body.append([h["dataset"], f"{h['bound']} %", *cells,
                        f"{_short(best[1])} {best[0]:.2f}" if best else "none", *rat])
-        keys = ["dataset", "bound_pct", "ours_original", "ours_gim", *[_short(g) for g in OTHERS],
-                "best_other", "ratio_original", "ratio_gim"]
+        keys = ["dataset", "bound_pct", *[f"ours_{c}" for c in OURS_CURVES], *[_short(g) for g in OTHERS],
+                "best_other", *[f"ratio_{c}" for c in OURS_CURVES]]
         h_csv.append(dict(zip(keys, h_body[-1], strict=True)))
-    hdr = ["data", "max HD bound", "ours original", "ours gim", *[_short(g) for g in OTHERS], "best other",
-           "ours original / best", "ours gim / best"]
+    hdr = ["data", "max HD bound", *OURS_SHORT.values(), *[_short(g) for g in OTHERS], "best other",
+           *[f"{v} / best" for v in OURS_SHORT.values()]]
     htab = md_table(hdr, h_body)
     summ = md_table(["data", "method", "points", *[f"bpvf at max HD {thr} %" for thr in BOUNDS]], s_body)
     (out / "summary.md").write_text("## Every method at the three bounds\n\n" + htab

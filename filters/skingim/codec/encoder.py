@@ -36,6 +36,7 @@ from skingim.codec.stages.basis import train_basis
 from skingim.codec.stages.rest import RestStage, quantization_box, rest_stage
 from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
 from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, segment_bounds, stream_stage
+from skingim.codec.vertex_order import renumber, traversal_order
 from skingim.container import ContainerReader, ContainerWriter
 from skingim.errors import SkingimError
 from skingim.io.frames import frame_blocks
@@ -89,6 +90,9 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     report = progress or null_progress
     _check_output(Path(out_path))
     check_animation(anim)  # the checks of every entry point; messages name anim.source
+    order = _output_order(anim, s)
+    if order is not None:
+        anim = renumber(anim, order)
     t0 = time.perf_counter()
     box = quantization_box(anim, s)
     sk = skeleton_stage(anim, s, report, decompose_params)
@@ -110,6 +114,12 @@ def _basis(anim: Animation, s: EncodeSettings, box, sk: SkeletonStage, rest: Res
     if rest.domain != "vertices" or box.tau is None or s.basis == "off":
         return None, {}
     return train_basis(anim.P, bounds, s, box, sk, rest, anim.rest_pose, k_total, report)
+
+
+def _output_order(anim: Animation, s: EncodeSettings) -> np.ndarray | None:
+    """The renumbering of vertex order "traversal" (None: the input's numbering is kept, also when
+    Draco cannot keep the mesh and the encoder falls back to the geometry image)."""
+    return traversal_order(anim.rest_pose, anim.F) if s.vertex_order == "traversal" else None
 
 
 @one_thread
@@ -162,6 +172,10 @@ def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = Non
     del head_list
     head.fps, head.name = float(fps), name or "stream"
     require_surface(head.rest_pose, head.F, "encode_stream")
+    order = _output_order(head, s)
+    if order is not None:
+        head = renumber(head, order)
+        it = (np.asarray(V, dtype=np.float64)[order] for V in it)
     t0 = time.perf_counter()
     box = quantization_box(head, s)
     sk = skeleton_stage(head, s, report, decompose_params, open_ended=True)

@@ -121,13 +121,15 @@ class Original:
     influences: int | None = None
     weights: str | None = None  # the weights member's layout: None (the first) or "previous-vertex"
     surface: dict | None = None  # UVs, normals, colours, materials (`skingim.codec.surface`)
+    vertex_order: str = "input"  # the output's numbering (`skingim.codec.vertex_order`)
 
     def to_json(self) -> dict:
         if self.mesh is not None:
             return {"vertices": self.vertices, "faces": self.faces, "mesh": self.mesh,
                     "position_bits": self.position_bits, "weight_bits": self.weight_bits,
                     "influences": self.influences, **({"weights": self.weights} if self.weights else {}),
-                    **({"surface": self.surface} if self.surface else {})}
+                    **({"surface": self.surface} if self.surface else {}),
+                    **({"vertex_order": self.vertex_order} if self.vertex_order != "input" else {})}
         return {"vertices": self.vertices, "faces": self.faces, "face_encoding": self.face_encoding,
                 "map_encoding": self.map_encoding, "pinned": self.pinned}
 
@@ -345,9 +347,12 @@ class Manifest:
             raise FormatError(f"unknown rest mesh encoding {o.get('mesh')!r}")
         if o.get("weights") not in (None, "previous-vertex"):
             raise FormatError(f"unknown weights layout {o.get('weights')!r}")
+        if o.get("vertex_order", "input") not in ("input", "traversal"):
+            raise FormatError(f"unknown vertex order {o.get('vertex_order')!r}")
         original = Original(_typed(_get(o, "vertices"), int, "original.vertices"),
                             _typed(_get(o, "faces"), int, "original.faces"), mesh=o["mesh"],
                             weights=o.get("weights"), surface=_surface_entry(o.get("surface")),
+                            vertex_order=o.get("vertex_order", "input"),
                             position_bits=_typed(_get(o, "position_bits"), int, "original.position_bits"),
                             weight_bits=_typed(_get(o, "weight_bits"), int, "original.weight_bits"),
                             influences=_typed(_get(o, "influences"), int, "original.influences"))

@@ -171,6 +171,12 @@ class EncodeSettings:
         "original", "Connectivity",
         "original: the input's vertices and faces; gim: the geometry image's own mesh, as in the paper",
         "enum", choices=("original", "gim"))
+    vertex_order: str = _opt(
+        "input", "Vertex order",
+        "connectivity original: input (the output keeps the input's vertex numbers, which the file "
+        "carries: about 6 bits a vertex) or traversal (the output's vertices are numbered in the order "
+        "the rest mesh's coding visits them, as Draco's own output; the numbers are not sent)",
+        "enum", choices=("input", "traversal"))
     centers: str = _opt("texture", "ORCS centers",
                         "ORCS centers of rotation: a stored texture, or recomputed by the decoder",
                         "enum", choices=("texture", "recompute"), advanced=True)
@@ -293,6 +299,9 @@ class EncodeSettings:
         if self.connectivity == "gim" and self.rest_domain == "vertices":
             raise SkingimError("rest domain 'vertices' needs connectivity 'original' (the geometry "
                                "image's own mesh has no input vertices)")
+        if self.vertex_order == "traversal" and not self.vertex_domain:
+            raise SkingimError("vertex order 'traversal' needs the rest domain 'vertices' (connectivity "
+                               "original, no DT video)")
         if self.dt == "on" and self.rest_domain == "vertices":
             raise SkingimError("rest domain 'vertices' has no DT video (the DT is a texel-domain video): "
                                "use dt off / auto, or rest domain gim")
@@ -378,7 +387,7 @@ SECTIONS = {
     "error bound and quality": ("target_error", "max_texel_error", "quality"),
     "skeleton and skinning": ("bones", "skeleton", "skinning", "decompose_frames", "weight_threshold"),
     "layout (default: the input's vertices and faces, no video)": (
-        "connectivity", "rest_domain", "segment_seconds"),
+        "connectivity", "rest_domain", "vertex_order", "segment_seconds"),
     "geometry image and DT video (the paper's pipeline: --rest-domain gim, --dt on or --connectivity "
     "gim; not the default)": ("width", "dt", "codec", "centers", "scale_quantile", "dt_scale", "map_bits",
                               "pin_above"),

@@ -42,6 +42,7 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
     """Compare a decoded stream with its source; see the module docstring for the keys."""
     import numpy as np
 
+    from skingim.codec.vertex_order import renumber, source_order
     from skingim.decoder import Decoder
     from skingim.encoder import rate_summary
     from skingim.metrics import HausdorffEvaluator, kg_error, max_vertex_error_pct, mean_vertex_error_pct
@@ -52,6 +53,9 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
             raise SkingimError(f"{sgim_path} was encoded from {src.get('frames')} frames of "
                                f"{src.get('vertices')} vertices, the animation has {anim.n_frames} of "
                                f"{anim.n_vertices}")
+        order = source_order(anim, d.manifest)  # vertex order "traversal": compare in the output's numbering
+        if order is not None:
+            anim = renumber(anim, order)
         start, stop = frames or (0, d.n_frames)
         # Hausdorff and vertex errors: percent of each reference frame's own bbox diagonal (as
         # skingim.metrics.hausdorff_animation, make reproduce, the anchors and the encoder's bound);

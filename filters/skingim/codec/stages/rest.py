@@ -207,7 +207,8 @@ def _vertex_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage
             C = orcs_centers(X, F, (idx, w))
     skinner = TexelSkinner(X, idx, w, b, sk.skinning, C)
     original = {"vertices": n, "faces": int(len(F)), "mesh": layout, "position_bits": q,
-                "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX, "surface": surface}
+                "weight_bits": wb, "influences": K, "weights": PREVIOUS_VERTEX, "surface": surface,
+                "vertex_order": s.vertex_order}
     report(4, 4, "static done")
     return RestStage(None, None, None, None, None, skinner, members, None, original, "vertices", order)
 

@@ -1,0 +1,90 @@
+"""The output's vertex numbering (connectivity "original", rest domain "vertices").
+
+With ``vertex_order`` "input" (the default) the decoded mesh keeps the input's vertex numbers: the
+``mesh`` member carries the input index of every Draco vertex, about 6 bits a vertex after lzma
+(horse_gallop: 6.6 kB of a 45 kB file). With "traversal" the encoder first renumbers the input in
+the order Draco's Edgebreaker visits its rest mesh, so that the member's index stream is
+0, 1, 2, ... (a few bytes): the decoded mesh is the same mesh with its vertices in that order, as
+Draco itself, gltfpack and the per-frame Draco and PCA baselines give theirs. Nothing else in the
+file changes; the manifest's ``original.vertex_order`` says which numbering the output has.
+
+`traversal_order(V, F)` depends only on the rest pose and the faces, so a program holding the input
+(``skingim eval``, evaluation/) recomputes the numbering to compare vertex by vertex:
+`source_order(anim, manifest)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from skingim.animation import Animation
+from skingim.codec.rest_mesh import encode_rest_mesh
+from skingim.io.frames import FrameSource
+
+__all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "source_order"]
+
+VERTEX_ORDERS = ("input", "traversal")
+ORDER_BITS = 12  # the positions' bits of the Draco encode that gives the order (the order does not
+# depend on them: Edgebreaker's traversal follows the connectivity; the encoder checks it is kept)
+
+
+def traversal_order(V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    """(n,) int64: input vertex order[j] becomes output vertex j (Draco's traversal of the rest mesh
+    V (n,3), F (m,3)); None when Draco does not keep the mesh (the encoder then keeps the geometry
+    image and the input's numbering)."""
+    V = np.asarray(V, dtype=np.float64)
+    try:
+        _, order, _, _ = encode_rest_mesh(V, F, ORDER_BITS, V.min(axis=0), np.ptp(V, axis=0) + 1e-30)
+    except ValueError:
+        return None
+    return order
+
+
+class _RenumberedFrames(FrameSource):
+    """A frame source with its vertices taken in `order` (read on demand like its source)."""
+
+    def __init__(self, src: FrameSource, order: np.ndarray):
+        super().__init__(src.shape[0], len(order))
+        self._src, self._order = src, order
+
+    def _read(self, a: int, b: int) -> np.ndarray:
+        return np.asarray(self._src[a:b])[:, self._order]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._src.bounds()  # a renumbering keeps every frame's box
+
+
+def _take(a, order):
+    return None if a is None else np.asarray(a)[order]
+
+
+def renumber(anim: Animation, order: np.ndarray) -> Animation:
+    """The animation with input vertex order[j] as vertex j: frames, faces, rest pose, skin weights
+    and bind pose, per-vertex surface attributes (faces keep their order, so do face materials)."""
+    order = np.asarray(order, dtype=np.int64)
+    pos = np.empty(len(order), dtype=np.int64)
+    pos[order] = np.arange(len(order))
+    P = _RenumberedFrames(anim.P, order) if isinstance(anim.P, FrameSource) else np.asarray(anim.P)[:, order]
+    sk = anim.skeleton
+    if sk is not None:
+        sk = dataclasses.replace(sk, W=np.asarray(sk.W)[order], bind=_take(sk.bind, order))
+    sf = anim.surface
+    if sf is not None:
+        sf = dataclasses.replace(sf, uv=[np.asarray(u)[order] for u in sf.uv],
+                                 normals=_take(sf.normals, order), colors=_take(sf.colors, order))
+    return dataclasses.replace(anim, P=P, F=pos[np.asarray(anim.F, dtype=np.int64)], skeleton=sk,
+                               rest=_take(anim.rest, order), surface=sf)
+
+
+def source_order(anim: Animation, manifest: dict) -> np.ndarray | None:
+    """The numbering of a `.sgim`'s output relative to its input `anim` (None: the input's own):
+    compare ``decoded[:, j]`` with ``anim.P[:, order[j]]``."""
+    if (manifest.get("original") or {}).get("vertex_order", "input") != "traversal":
+        return None
+    order = traversal_order(anim.rest_pose, anim.F)
+    if order is None:
+        raise ValueError("the file's vertices are in traversal order, but Draco does not keep this input")
+    return order
+

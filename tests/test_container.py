@@ -11,8 +11,23 @@ from skingim.container import MAGIC, ContainerReader, ContainerWriter
 from skingim.errors import FormatError, SkingimError
 from skingim.video import decode_video, encode_video
 
-# The tiny container written by `write_golden`, byte for byte (layout in docs/format.md).
+# The tiny container written by `write_golden` (version 4: the manifest one .xz stream), byte for byte.
 GOLDEN_HEX = (
+    "895347494d0d0a1a0400000000000000834d6b234d454d42000008008c000000000000006d616e6966657374b63c2126"
+    "fd377a585a000004e6d6b446020021011c00000010cf58cce00050004e5d003d8889a6543fe08d3572e88c3f08e290b1"
+    "bde77608734b62f78178f65a137bced85e110febe615ccecd092dc6002cf1e49a6a15d2da20c2784877ed1a07fa79575"
+    "b51797c75907cccd4bdbc59100000000910216662695041b00016a516457f8a31fb6f37d010000000004595a0dfce2bd"
+    "4d454d4201000300030000000000000069736dd8a7bef578797a67ba8eeb52454e4401000000ea56578b1fbe7343ea15"
+    "be8083596346b981aa1e42fdee288f60615ea734358c0de31ba75345474d000000000000000003000000010000002500"
+    "000000000000bf37625c8b101a824e9257bfc80576b8c20bf254d0832ca574abf2d1d476b922c9b9b1224d454d420200"
+    "0800050000000000000073302f706f7365730cf451cf0001020304ccd35a515345474d01000000030000000200000002"
+    "00000047000000000000001f69c63333ac505b32f63466dc3707df17774c127decaab26d98b3652c2bd90d1cca63654d"
+    "454d4202000800020000000000000073312f706f736573cd07df9461626d48839e4d454d420200040009000000000000"
+    "0073312f7644ea5ecb070707070707070707008f92ab53454e44020000002a0200000000000072d27ec0883e1291b275"
+    "5d7c927bf328763fa3104a2ff4e227579c2cdd5a971dfdd09001"
+)
+# The same container as version 3 wrote it (the manifest as plain JSON): still read.
+GOLDEN_V3_HEX = (
     "895347494d0d0a1a03000000000000009a44ae294d454d420000080051000000000000006d616e69666573747f5bcfbb"
     "7b226d616e69666573745f76657273696f6e223a312c226d656d62657273223a5b2269736d225d2c226d6f64656c223a"
     "7b226f6666736574223a5b302e352c2d312c325d2c2273697a65223a312e357d7d55be53204d454d4201000300030000"
@@ -51,7 +66,7 @@ def test_golden_bytes(tmp_path):
     write_golden(p)
     data = p.read_bytes()
     assert data.hex() == GOLDEN_HEX
-    assert data[:8] == MAGIC and struct.unpack("<HH", data[8:12]) == (3, 0)
+    assert data[:8] == MAGIC and struct.unpack("<HH", data[8:12]) == (4, 0)
     # the rest digest is the SHA-256 of every byte before it (and the REND tag and count)
     rend = data.index(b"REND")
     assert data[rend + 8:rend + 40] == hashlib.sha256(data[:rend + 8]).digest()
@@ -64,6 +79,15 @@ def test_golden_bytes(tmp_path):
     assert data[seg + 28:seg + 60] == want
 
 
+def test_reads_version_3(tmp_path):
+    p = tmp_path / "g3.sgim"
+    p.write_bytes(bytes.fromhex(GOLDEN_V3_HEX))
+    manifest, members, _, _ = content(p)
+    assert manifest == GOLDEN_MANIFEST and members == GOLDEN_MEMBERS
+    with ContainerReader(p) as r:
+        assert r.version == (3, 0)
+
+
 def test_read_golden(tmp_path):
     p = tmp_path / "g.sgim"
     p.write_bytes(bytes.fromhex(GOLDEN_HEX))
@@ -72,7 +96,7 @@ def test_read_golden(tmp_path):
     assert members == GOLDEN_MEMBERS
     assert rest == ["ism"] and stream == ["s0/poses", "s1/poses", "s1/v"]
     with ContainerReader(p) as r:
-        assert r.version == (3, 0) and r.complete and r.tail_error is None
+        assert r.version == (4, 0) and r.complete and r.tail_error is None
         assert [(s.index, s.first, s.frames, s.members) for s in r.segments] == [(0, 0, 3, 1), (1, 3, 2, 2)]
         assert r.names() == ["ism"]  # segment members appear once their segment is read
         assert r.segment(1) == ["s1/poses", "s1/v"] and r.segment_of(4) == 1
@@ -151,7 +175,7 @@ def test_wrong_magic_version_and_missing_member(tmp_path):
     # Versions 4.0, 2.0 and 1.0 with a correct header checksum: refused by version, not by checksum.
     import zlib
 
-    for major, msg in ((4, "unsupported container version 4.0"), (2, "version 2.0 has no segments"),
+    for major, msg in ((5, "unsupported container version 5.0"), (2, "version 2.0 has no segments"),
                        (1, "version 1.0 has no segments")):
         head = MAGIC + struct.pack("<HHI", major, 0, 0)
         p.write_bytes(head + struct.pack("<I", zlib.crc32(head)) + bytes(good[20:]))

@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import lzma
 import os
 import struct
 import tempfile
@@ -42,10 +43,17 @@ from skingim.errors import FormatError, SkingimError
 __all__ = ["ContainerReader", "ContainerWriter", "Segment", "MAGIC", "VERSION"]
 
 MAGIC = b"\x89SGIM\r\n\x1a"  # 8 bytes; the high bit and CR LF / ^Z catch text-mode transfers
-VERSION = (3, 0)  # (major, minor): a reader accepts its own major and any minor
+VERSION = (4, 0)  # (major, minor): a reader accepts its own major and any minor, and major 3
+# major 4: the manifest member is the manifest's JSON as one .xz stream (major 3: the JSON itself)
+READS = (3, 4)
 MANIFEST_VERSION = 1
 SECTION_MANIFEST, SECTION_REST, SECTION_STREAM = 0, 1, 2
 SECTIONS = {"rest": SECTION_REST, "stream": SECTION_STREAM}
+def _xz(data: bytes) -> bytes:
+    """The manifest's JSON as one .xz stream (lzma2, preset 9 extreme, CRC-64 check, as every lzma member)."""
+    return lzma.compress(data, format=lzma.FORMAT_XZ, preset=9 | lzma.PRESET_EXTREME)
+
+
 _SECTION_NAMES = {SECTION_MANIFEST: "manifest", SECTION_REST: "rest", SECTION_STREAM: "stream"}
 
 _HEADER = struct.Struct("<8sHHI")  # magic, major, minor, flags; then crc32
@@ -234,7 +242,7 @@ class ContainerWriter:
         self._sha = hashlib.sha256(head)  # the rest digest, then each segment's
         m = _MemberWriter(self, "manifest", SECTION_MANIFEST)
         self._open_member = m
-        m.write(text.encode("utf-8"))
+        m.write(_xz(text.encode("utf-8")))
         m.close()
 
     def _finish_member(self, name, section, size):
@@ -480,8 +488,9 @@ class ContainerReader:
         if major in (1, 2):
             self._fail(f"container version {major}.{minor} has no segments (this reader: "
                        f"{VERSION[0]}.x); encode the source again with this skingim")
-        if major != VERSION[0]:
-            self._fail(f"unsupported container version {major}.{minor} (this reader: {VERSION[0]}.x)")
+        if major not in READS:
+            self._fail(f"unsupported container version {major}.{minor} (this reader: "
+                       f"{' and '.join(f'{v}.x' for v in READS)})")
         if flags != 0:
             self._fail(f"unknown header flags {flags:#x}")
         self.version = (major, minor)
@@ -672,6 +681,8 @@ class ContainerReader:
 
     def _read_manifest(self):
         raw = self._read_member("manifest")
+        if self.version[0] >= 4:
+            raw = self._unxz_manifest(raw)
 
         def no_constant(name):  # json.loads would take NaN / Infinity, which our writer never emits
             raise ValueError(f"{name} is not a JSON number")
@@ -692,6 +703,19 @@ class ContainerReader:
         if missing:
             self._fail(f"missing member(s) {missing} listed in the manifest")
         self.manifest = manifest
+
+    def _unxz_manifest(self, raw: bytes) -> bytes:
+        """The manifest member of container version 4: one .xz stream, at most MAX_MANIFEST bytes."""
+        dec = lzma.LZMADecompressor(format=lzma.FORMAT_XZ)
+        try:
+            out = dec.decompress(raw, MAX_MANIFEST + 1)
+        except lzma.LZMAError as e:
+            self._fail(f"manifest is corrupt ({e})")
+        if len(out) > MAX_MANIFEST:
+            self._fail("manifest larger than 64 MiB")
+        if not dec.eof or dec.unused_data:
+            self._fail("manifest is corrupt (not one whole xz stream)")
+        return out
 
     def _read_member(self, name: str) -> bytes:
         if name in self._kept:  # verified on open moments ago: not read twice

@@ -9,11 +9,13 @@
 // Digests are SHA-256 through SubtleCrypto (`crypto.subtle`, present in secure contexts: https,
 // localhost, files); without it the CRCs are still checked and `digests` is false.
 
-import { crc32, view } from './bytes.js';
+import { crc32, unxz, view } from './bytes.js';
 import { FormatError } from './errors.js';
 
 export const MAGIC = [0x89, 0x53, 0x47, 0x49, 0x4d, 0x0d, 0x0a, 0x1a];
-export const VERSION_MAJOR = 3;
+export const VERSION_MAJOR = 4;
+// majors read: 3 (the manifest member is JSON) and 4 (the manifest's JSON as one .xz stream)
+export const VERSIONS_READ = [3, 4];
 export const SECTION = { manifest: 0, rest: 1, stream: 2 };
 export const HEADER_SIZE = 20;
 export const REND_SIZE = 44;
@@ -108,6 +110,8 @@ export class ContainerStream {
     this.pos = 0; // file offset of the next unparsed structure
     this.received = 0; // bytes received over all streams
     this.manifest = null;
+    this.manifestRaw = null; // the manifest member's bytes until the rest package is verified
+    this.major = null;
     this.restMembers = new Map(); // name -> data (rest section)
     this.restEnd = null; // file offset after REND, once the rest package verified
     this.restDigest = null;
@@ -163,8 +167,9 @@ export class ContainerStream {
       const dv = view(b.subarray(0, HEADER_SIZE));
       if (crc32(b.subarray(0, 16)) !== dv.getUint32(16, true)) this.fail('header fails its checksum (corrupted)');
       const major = dv.getUint16(8, true), minor = dv.getUint16(10, true);
-      if (major === 1 || major === 2) this.fail(`container version ${major}.${minor} has no segments (this player reads ${VERSION_MAJOR}.x); encode the source again`);
-      if (major !== VERSION_MAJOR) this.fail(`unsupported container version ${major}.${minor} (this player reads ${VERSION_MAJOR}.x)`);
+      if (major === 1 || major === 2) this.fail(`container version ${major}.${minor} has no segments (this player reads ${VERSIONS_READ.map((v) => `${v}.x`).join(' and ')}); encode the source again`);
+      if (!VERSIONS_READ.includes(major)) this.fail(`unsupported container version ${major}.${minor} (this player reads ${VERSIONS_READ.map((v) => `${v}.x`).join(' and ')})`);
+      this.major = major;
       if (dv.getUint32(12, true) !== 0) this.fail('header flags are not 0');
       this.headerDone = true;
       this.pos = HEADER_SIZE;
@@ -181,27 +186,33 @@ export class ContainerStream {
       }
       const r = parseRecord(fail, b, this.pos, this.len, this.pos);
       if (!r) return false;
-      if (this.manifest === null && (r.section !== SECTION.manifest || r.name !== 'manifest')) this.fail('the first member must be the manifest, and only the first');
-      if (this.manifest !== null && r.section === SECTION.manifest) this.fail('the first member must be the manifest, and only the first');
+      if (this.manifestRaw === null && (r.section !== SECTION.manifest || r.name !== 'manifest')) this.fail('the first member must be the manifest, and only the first');
+      if (this.manifestRaw !== null && r.section === SECTION.manifest) this.fail('the first member must be the manifest, and only the first');
       if (r.section === SECTION.stream) this.fail(`member ${r.name}: stream member before the rest-end record`);
-      if (this.restMembers.has(r.name) || (this.manifest && r.name === 'manifest')) this.fail(`duplicate member ${r.name}`);
+      if (this.restMembers.has(r.name) || (this.manifestRaw !== null && r.name === 'manifest')) this.fail(`duplicate member ${r.name}`);
       if (r.partial) return false;
       this.pos += r.total;
       if (r.section === SECTION.manifest) {
-        let m;
-        try {
-          m = JSON.parse(new TextDecoder('utf-8', { fatal: true }).decode(r.data));
-        } catch (exc) {
-          this.fail(`manifest is not valid JSON (${exc.message})`);
-        }
-        if (typeof m !== 'object' || m === null || Array.isArray(m)) this.fail('manifest is not a JSON object');
-        if (m.manifest_version !== 1) this.fail(`unsupported manifest_version ${m.manifest_version} (this player: 1)`);
-        this.manifest = m;
+        this.manifestRaw = r.data.slice(); // read in finishRest (version 4: an xz stream)
       } else {
         this.restMembers.set(r.name, r.data);
       }
     }
     return false;
+  }
+
+  /** The manifest member's bytes -> the manifest object (FormatError naming what is wrong). */
+  async readManifest(raw) {
+    const text = this.major >= 4 ? await unxz(raw, 'manifest') : raw;
+    let m;
+    try {
+      m = JSON.parse(new TextDecoder('utf-8', { fatal: true }).decode(text));
+    } catch (exc) {
+      this.fail(`manifest is not valid JSON (${exc.message})`);
+    }
+    if (typeof m !== 'object' || m === null || Array.isArray(m)) this.fail('manifest is not a JSON object');
+    if (m.manifest_version !== 1) this.fail(`unsupported manifest_version ${m.manifest_version} (this player: 1)`);
+    return m;
   }
 
   async finishRest() {
@@ -210,6 +221,12 @@ export class ContainerStream {
     const digest = b.slice(p + 8, p + 40);
     const got = await sha256(b.subarray(0, p + 8)); // every byte before REND, then REND bytes 0..7
     if (got && !same(got, digest)) this.fail('rest digest does not match (a member copied from another file, a member dropped, or the manifest edited)');
+    try {
+      this.manifest = await this.readManifest(this.manifestRaw);
+    } catch (exc) {
+      if (exc instanceof FormatError && !exc.message.startsWith(this.path)) this.fail(exc.message);
+      throw exc;
+    }
     const need = this.manifest.members || [];
     if (!Array.isArray(need)) this.fail("manifest 'members' is not a list");
     const missing = need.filter((n) => !this.restMembers.has(n));

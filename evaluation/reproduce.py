@@ -293,7 +293,7 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
              vertex_order: str | None = None) -> dict:
     from skingim.codec.decoder import Decoder
     from skingim.codec.encoder import encode_animation
-    from skingim.codec.vertex_order import renumber, source_order
+    from skingim.codec.vertex_order import in_output_order
     from skingim.container import ContainerReader
     from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
@@ -332,9 +332,7 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         wide = summary["width"] >= 512
         ids = np.arange(a.n_frames) if all_frames else hd_frame_ids(a.n_frames, wide)
         with Decoder(path) as d:
-            order = source_order(a, d.manifest)  # vertex order "traversal": the output's numbering
-            if order is not None:
-                a = renumber(a, order)
+            a = in_output_order(a, d.manifest)  # vertex order "traversal": the output's numbering
             # the DT's members of every segment ("s<i>/dt_video", ...)
             dt_members = {"dt_video", "dt_scales", "dt_fix"}
             out["bytes_dt"] = int(sum(v for x, v in sizes.items() if x.rsplit("/", 1)[-1] in dt_members))

@@ -23,7 +23,7 @@ from skingim.animation import Animation
 from skingim.codec.rest_mesh import encode_rest_mesh
 from skingim.io.frames import FrameSource
 
-__all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "source_order"]
+__all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "source_order", "in_output_order"]
 
 VERTEX_ORDERS = ("input", "traversal")
 ORDER_BITS = 12  # the positions' bits of the Draco encode that gives the order (the order does not
@@ -88,3 +88,10 @@ def source_order(anim: Animation, manifest: dict) -> np.ndarray | None:
         raise ValueError("the file's vertices are in traversal order, but Draco does not keep this input")
     return order
 
+
+
+def in_output_order(anim: Animation, manifest: dict) -> Animation:
+    """`anim` numbered as the `.sgim` written from it numbers its output (`anim` itself when that
+    is the input's numbering)."""
+    order = source_order(anim, manifest)
+    return anim if order is None else renumber(anim, order)

@@ -44,7 +44,7 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
 
     from skingim.codec.decoder import Decoder
     from skingim.codec.encoder import rate_summary
-    from skingim.codec.vertex_order import renumber, source_order
+    from skingim.codec.vertex_order import in_output_order
     from skingim.metrics import HausdorffEvaluator, kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     with Decoder(sgim_path) as d:
@@ -53,9 +53,7 @@ def evaluate(anim, sgim_path, frames: tuple[int, int] | None = None, samples: in
             raise SkingimError(f"{sgim_path} was encoded from {src.get('frames')} frames of "
                                f"{src.get('vertices')} vertices, the animation has {anim.n_frames} of "
                                f"{anim.n_vertices}")
-        order = source_order(anim, d.manifest)  # vertex order "traversal": compare in the output's numbering
-        if order is not None:
-            anim = renumber(anim, order)
+        anim = in_output_order(anim, d.manifest)  # vertex order "traversal": the output's numbering
         start, stop = frames or (0, d.n_frames)
         # Hausdorff and vertex errors: percent of each reference frame's own bbox diagonal (as
         # skingim.metrics.hausdorff_animation, make reproduce, the anchors and the encoder's bound);

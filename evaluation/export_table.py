@@ -58,6 +58,49 @@ def draco_at_bound(P: np.ndarray, F: np.ndarray, bound: float) -> dict:
     return {"bits": None, "bytes": None, "max_error_pct": None}
 
 
+def glb_bytes_by_kind(path) -> dict:
+    """Bytes of a glb by what they hold: its JSON chunk and, per kind of accessor (vertex attributes,
+    morph targets, indices, inverse binds, animation times / translations / rotations / weights,
+    images), the buffer views' bytes as stored (EXT_meshopt_compression's compressed lengths)."""
+    import struct
+
+    data = Path(path).read_bytes()
+    js = struct.unpack_from("<I", data, 12)[0]
+    g = json.loads(data[20:20 + js])
+    kind = {}
+    for m in g.get("meshes", []):
+        for p in m["primitives"]:
+            for a, i in p["attributes"].items():
+                kind[i] = a.split("_")[0].lower()
+            kind[p.get("indices")] = "indices"
+            for t in p.get("targets", []):
+                for i in t.values():
+                    kind[i] = "morph targets"
+    for sk in g.get("skins", []):
+        kind[sk.get("inverseBindMatrices")] = "inverse binds"
+    for an in g.get("animations", []):
+        for ch in an["channels"]:
+            smp = an["samplers"][ch["sampler"]]
+            kind[smp["input"]] = "animation times"
+            kind[smp["output"]] = "animation " + ch["target"]["path"]
+    view_kind = {}
+    for i, a in enumerate(g.get("accessors", [])):
+        views = [a.get("bufferView")] + [a.get("sparse", {}).get(x, {}).get("bufferView")
+                                         for x in ("indices", "values")]
+        for v in views:
+            if v is not None:
+                view_kind.setdefault(v, kind.get(i, "other"))
+    for im in g.get("images", []):
+        if "bufferView" in im:
+            view_kind[im["bufferView"]] = "images"
+    out = {"json": js}
+    for i, v in enumerate(g.get("bufferViews", [])):
+        ext = v.get("extensions", {}).get("EXT_meshopt_compression")
+        k = view_kind.get(i, "other")
+        out[k] = out.get(k, 0) + (ext["byteLength"] if ext else v["byteLength"])
+    return out
+
+
 def validate(paths: list) -> list:
     """The Khronos glTF-Validator's report of each file (player/tools/gltf_validate.cjs)."""
     run = subprocess.run(["node", str(ROOT / "player" / "tools" / "gltf_validate.cjs"), *map(str, paths)],
@@ -100,6 +143,9 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
         "glb_bytes": plain["bytes"], "glb_meshopt_bytes": packed["bytes"], "usdc_bytes": usd["bytes"],
         "sgim_bytes": int(enc["bytes_total"]), "sgim_rest_domain": enc["rest_domain"],
         "gltfpack_buffers": packed.get("gltfpack", {}).get("gltfpack", {}),
+        "gltfpack_options": packed.get("gltfpack", {}).get("options"),
+        "meshopt_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}_meshopt.glb"),
+        "glb_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}.glb"),
         "draco": draco_at_bound(P, anim.F, bound), "seconds": time.perf_counter() - t0,
         "validator": [{key: r[key] for key in ("errors", "warnings", "infos")}
                       | {"codes": sorted({m["code"] for m in r["messages"]})} for r in report],
@@ -212,13 +258,18 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         a, b = r["validator"]
         lines.append(f"* {r['data']}: glb {a['errors']} / {a['warnings']}; meshopt {b['errors']} / "
                      f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})")
-    lines += ["", "gltfpack's buffers of the meshopt glb (bytes):", "",
-              "| data | JSON | vertex | index | animation |", "|---|---|---|---|---|"]
+    kinds = ["json", "position", "normal", "texcoord", "joints", "weights", "morph targets", "indices",
+             "inverse binds", "animation translation", "animation rotation", "animation scale",
+             "animation weights", "animation times", "images"]
+    kinds = [k for k in kinds if any(k in r.get("meshopt_bytes_by_kind", {}) for r in rows)]
+    lines += ["", "Where the meshopt glb's bytes go (its JSON chunk and its buffer views by content, "
+              "compressed bytes; gltfpack's quantization options chosen by the export):", "",
+              "| data | gltfpack options | " + " | ".join(kinds) + " |",
+              "|---|---|" + "---|" * len(kinds)]
     for r in rows:
-        b = r["gltfpack_buffers"]
-        bb = b.get("buffers", {})
-        lines.append(f"| {r['data']} | {b.get('json', 0):,} | {bb.get('vertex', 0):,} | "
-                     f"{bb.get('index', 0):,} | {bb.get('animation', 0):,} |")
+        b = r.get("meshopt_bytes_by_kind", {})
+        lines.append(f"| {r['data']} | `{r.get('gltfpack_options') or ''}` | "
+                     + " | ".join(f"{b.get(k, 0):,}" for k in kinds) + " |")
     if png:
         lines += ["", f"![the meshopt glb of horse_gallop in three.js]({png})", "",
                   f"`{png}`: the meshopt glb of horse_gallop, frame 10, in player/three.html (three.js "

@@ -26,6 +26,9 @@ def register(sub) -> None:
     p.add_argument("--compress", choices=("none", "quantize", "meshopt"), default="none",
                    help="glTF: gltfpack with KHR_mesh_quantization (quantize) and EXT_meshopt_compression "
                    "(meshopt); the error is measured after it")
+    p.add_argument("--normals", choices=("auto", "compute", "none"), default="auto",
+                   help="auto: the input's normals, none when it has none (viewers shade flat or compute "
+                   "their own); compute: the input's, else computed from the bind mesh; none")
     p.add_argument("--force", action="store_true",
                    help="replace an existing output; write the closest file when the bound is not reached")
     cli_arguments(p)
@@ -48,7 +51,8 @@ def run(args) -> dict:
     bar = TqdmProgress("export")  # a bar only when stderr is a terminal
     try:
         out = export_animation(args.path, args.output, settings, morph_targets=args.morph_targets,
-                               compress=args.compress, force=args.force, progress=bar)
+                               compress=args.compress, normals=args.normals, force=args.force,
+                               progress=bar)
     finally:
         bar.close()
     if not out["bound_reached"]:

@@ -28,11 +28,20 @@ from skingim.errors import SkingimError
 from skingim.export.rig import MAX_MORPHS, Rig, fit_morphs, frame_diagonals, rig_from_decoder
 
 __all__ = ["FORMATS", "Prepared", "prepare", "export_animation", "export_prepared", "output_format",
-           "COMPRESS_TRIES"]
+           "COMPRESS_TRIES", "GLTFPACK_LADDER"]
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".usda": "usda", ".usdc": "usdc", ".usdz": "usdz"}
-COMPRESS_TRIES = 4  # packings with tighter morph fits (after the position bits were raised)
-POSITION_BITS = (12, 14, 16)  # gltfpack -vp, tried in turn
+COMPRESS_TRIES = 4  # packings with tighter morph fits (after the last rung of `GLTFPACK_LADDER`)
+# gltfpack's quantization, tried cheapest first until the packed file keeps the bound: position bits
+# (-vp; the morph targets share the position grid, so many of them add up its rounding), translation
+# and rotation bits of the joint animation (-at, -ar; rotations about the joints' pivots)
+GLTFPACK_LADDER = (
+    ("-vp", "10", "-at", "12", "-ar", "10"),
+    ("-vp", "11", "-at", "12", "-ar", "10"),
+    ("-vp", "12", "-at", "12", "-ar", "11"),
+    ("-vp", "14", "-at", "16", "-ar", "12"),
+    ("-vp", "16", "-at", "16", "-ar", "14"),
+)
 
 
 def output_format(path) -> str:
@@ -56,6 +65,7 @@ class Prepared:
     info: dict
     anim: object = None
     seconds: float = 0.0
+    surface: object = None  # skingim.animation.Surface on the rig's vertices and faces, or None
     fits: dict = dataclasses.field(default_factory=dict)  # (bound, count) -> (rig, errors)
 
     def fit(self, bound, count):
@@ -72,22 +82,25 @@ def prepare(src, settings=None, progress=None) -> Prepared:
 
     s = (settings or EncodeSettings()).validate()
     t0 = time.perf_counter()
-    rig, P, info, anim = _rig_of(str(src), s, progress)
+    rig, P, info, anim, surface = _rig_of(str(src), s, progress)
     if rig.n_frames != len(P):
         raise SkingimError(f"{src}: {rig.n_frames} poses for {len(P)} frames")
     target = s.target_error if s.target_error is not None else s.threshold_pct
-    return Prepared(str(src), rig, P, target, info, anim, time.perf_counter() - t0)
+    return Prepared(str(src), rig, P, target, info, anim, time.perf_counter() - t0, surface=surface)
 
 
-def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object]:
-    """(rig, reference frames (k,n,3), info, source Animation or None) of an input path."""
+def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object, object]:
+    """(rig, reference frames (k,n,3), info, source Animation or None, Surface or None) of an input
+    path; the surface (UVs, normals, materials) is the decoder's, on the rig's vertices and faces, or
+    the input's when its own skin is the rig."""
     from skingim.codec.decoder import Decoder
 
     if Path(src).suffix.lower() == ".sgim":
         with Decoder(src) as dec:
             rig = rig_from_decoder(dec)
             P = np.stack(list(dec.frames()))
-        return rig, P, {"reference": "decoded .sgim", "sgim_bytes": os.path.getsize(src)}, None
+            surface = dec.surface
+        return rig, P, {"reference": "decoded .sgim", "sgim_bytes": os.path.getsize(src)}, None, surface
     from skingim.codec.encoder import encode_animation
     from skingim.io import load_animation, require_surface
 
@@ -113,31 +126,32 @@ def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object]:
 
             P = np.asarray(anim.P, dtype=np.float64)
             return rig_from_skeleton(anim), P, {"reference": "input", "sgim_bytes": None,
-                                                "rig": f"the input's own skin ({exc})"}, anim
+                                                "rig": f"the input's own skin ({exc})"}, anim, anim.surface
         with Decoder(sgim) as dec:
             rig = rig_from_decoder(dec)
+            surface = dec.surface
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     rig.name = anim.name or rig.name
     P = np.asarray(anim.P, dtype=np.float64)
     return rig, P, {"reference": "input", "sgim_bytes": int(summary["bytes_total"]),
-                    "skinning": summary["skinning"], "rig": "the encoder's"}, anim
+                    "skinning": summary["skinning"], "rig": "the encoder's"}, anim, surface
 
 
-def _write_plain(rig: Rig, fmt: str, path: str, attributes: dict) -> None:
+def _write_plain(rig: Rig, fmt: str, path: str, attributes: dict, surface=None) -> None:
     if fmt in ("glb", "gltf"):
         from skingim.export.gltf import write_gltf
 
         with open(path, "wb") as fh:
-            write_gltf(rig, fh, fmt, attributes)
+            write_gltf(rig, fh, fmt, attributes, surface)
     else:
         from skingim.export.usd import write_usd
 
-        write_usd(rig, path, attributes)
+        write_usd(rig, path, attributes, surface)
 
 
 def export_animation(src, out, settings=None, *, morph_targets: int | None = None, compress: str = "none",
-                     force: bool = False, progress=None) -> dict:
+                     normals: str = "auto", force: bool = False, progress=None) -> dict:
     """Export an animation or a `.sgim` to glTF / USD.
 
     Parameters
@@ -148,6 +162,8 @@ def export_animation(src, out, settings=None, *, morph_targets: int | None = Non
     morph_targets : morph target count (None: the fewest that keep the bound, at most `MAX_MORPHS`)
     compress : "none", "quantize" (KHR_mesh_quantization) or "meshopt" (+ EXT_meshopt_compression);
         glTF only
+    normals : "auto" (the input's normals, none when it has none), "compute" (the input's, else
+        computed from the bind mesh) or "none" (`skingim.export.gltf.mesh_attributes`)
     force : write the closest file even when the bound is not reached (the report says so)
 
     Returns
@@ -158,7 +174,7 @@ def export_animation(src, out, settings=None, *, morph_targets: int | None = Non
     output_format(out)
     _check_options(out, morph_targets, compress)
     return export_prepared(prepare(src, settings, progress), out, morph_targets=morph_targets,
-                           compress=compress, force=force)
+                           compress=compress, normals=normals, force=force)
 
 
 def _check_options(out, morph_targets, compress) -> None:
@@ -174,52 +190,57 @@ def _check_options(out, morph_targets, compress) -> None:
 
 
 def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, compress: str = "none",
-                    force: bool = False) -> dict:
+                    normals: str = "auto", force: bool = False) -> dict:
     """Write one export file of a `Prepared` input (see `export_animation`)."""
     from skingim.export.compress import gltfpack, match_errors_pct, three_positions
-    from skingim.export.gltf import mesh_attributes
+    from skingim.export.gltf import NORMALS, mesh_attributes
     from skingim.outputs import atomic_file, temp_file
 
     fmt = output_format(out)
     _check_options(out, morph_targets, compress)
+    if normals not in NORMALS:
+        raise SkingimError(f"--normals must be one of {', '.join(NORMALS)}, got {normals!r}")
     t0 = time.perf_counter() - prep.seconds
-    src, P, target, info, anim = prep.src, prep.P, prep.target, prep.info, prep.anim
+    src, P, target, info = prep.src, prep.P, prep.target, prep.info
     diags = frame_diagonals(P)
     fitted, err = prep.fit(target, morph_targets)
     plain_err = err
     out = Path(out)
     folder = out.parent if str(out.parent) else Path(".")
     compressed = None
+    def write(rig: Rig, path) -> None:
+        _write_plain(rig, fmt, path, mesh_attributes(rig.X, rig.F, prep.surface, normals), prep.surface)
+
     with temp_file(folder, out.name, "." + fmt) as tmp:
-        _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
-        final = tmp
+        write(fitted, tmp)
         if compress != "none":
             with temp_file(folder, out.name, ".packed." + fmt) as packed, \
                     temp_file(folder, out.name, ".best." + fmt) as best_file:
                 goal, best, tries = target, None, 0
+                rungs = list(GLTFPACK_LADDER)
                 while True:
-                    # 12-bit positions first; morph targets share the position grid, so many of them
-                    # add up its rounding: 14 and 16 bits next, then tighter morphs at 16 bits
-                    vp = POSITION_BITS[min(tries, len(POSITION_BITS) - 1)]
-                    rep = gltfpack(final, packed, compress, ["-vp", str(vp)])
+                    # the cheapest quantization first; the error is measured on what three.js plays
+                    opts = rungs[min(tries, len(rungs) - 1)]
+                    rep = gltfpack(tmp, packed, compress, list(opts))
                     err = match_errors_pct(P, three_positions(packed), diags)
                     tries += 1
-                    if best is None or err.max() < best[0].max():
+                    ok = target is not None and err.max() <= target
+                    if best is None or err.max() < best[0].max() or ok:
                         shutil.copyfile(packed, best_file)
-                        info_vp = {"gltfpack": rep.get("data", {}), "position_bits": vp}
-                        best = (err, fitted, plain_err, info_vp)
-                    if err.max() <= target or tries >= COMPRESS_TRIES + len(POSITION_BITS) - 1:
+                        best = (err, fitted, plain_err, {"gltfpack": rep.get("data", {}),
+                                                         "options": " ".join(opts)})
+                    if target is None or err.max() <= target or tries >= COMPRESS_TRIES + len(rungs) - 1:
                         break
-                    if tries >= len(POSITION_BITS):
+                    if tries >= len(rungs):
                         if morph_targets is not None or fitted.n_morphs >= MAX_MORPHS:
                             break
                         # quantization's share: fit the morphs that much tighter and pack again
                         goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
                         fitted, plain_err = prep.fit(goal, None)
-                        _write_plain(fitted, fmt, tmp, mesh_attributes(fitted.X, fitted.F, anim))
+                        write(fitted, tmp)
                 err, fitted, plain_err, compressed = best
                 compressed["tries"] = tries
-                reached = err.max() <= target
+                reached = target is None or err.max() <= target
                 if reached or force:
                     shutil.copyfile(best_file, tmp)
         reached = bool(err.max() <= target) if target is not None else True

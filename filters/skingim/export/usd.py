@@ -11,7 +11,7 @@ Layout (defaultPrim ``/Root``, a SkelRoot):
 * ``/Root/Mesh``: the bind mesh (the input's vertex order), its normals, 4 influences a vertex
   (``primvars:skel:jointIndices`` / ``jointWeights``, element size 4, the weights of the glTF export)
   and the blend shapes ``/Root/Mesh/residualM`` (offsets in the bind pose, added before skinning as
-  in glTF).
+  in glTF; a target that moves few points has ``pointIndices`` and their offsets only).
 
 UsdSkel's joint transforms are translate / rotate / scale, so a joint whose linear part is not a
 rotation cannot be written here (the glTF writer splits it into two nodes; UsdSkel's half-precision
@@ -28,8 +28,10 @@ from skingim.export.rig import Rig, is_rotation, quantize_weights, quats_from_ma
 __all__ = ["write_usd", "usd_positions"]
 
 
-def write_usd(rig: Rig, path: str, attributes: dict | None = None) -> None:
-    """Write the rig as a USD layer at `path` (.usda text, .usdc crate; .usdz: a crate packaged)."""
+def write_usd(rig: Rig, path: str, attributes: dict | None = None, surface=None) -> None:
+    """Write the rig as a USD layer at `path` (.usda text, .usdc crate; .usdz: a crate packaged);
+    `surface` (`skingim.animation.Surface` on the rig's vertices and faces): its materials as
+    UsdPreviewSurface (`_materials`)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     from skingim.export.gltf import mesh_attributes
@@ -79,8 +81,9 @@ def write_usd(rig: Rig, path: str, attributes: dict | None = None) -> None:
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(F.reshape(-1)))
     mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(attributes["NORMAL"].astype(np.float32)))
-    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    if "NORMAL" in attributes:
+        mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(attributes["NORMAL"].astype(np.float32)))
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     lo, hi = rig.X.min(axis=0), rig.X.max(axis=0)
     mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
     if "TEXCOORD_0" in attributes:
@@ -102,17 +105,88 @@ def write_usd(rig: Rig, path: str, attributes: dict | None = None) -> None:
         targets = []
         for t in range(m):
             bs = UsdSkel.BlendShape.Define(stage, f"/Root/Mesh/{names[t]}")
-            bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(rig.morphs[t].astype(np.float32)))
+            d = rig.morphs[t].astype(np.float32)
+            used = np.flatnonzero(np.abs(d).max(axis=1) > 0)
+            if len(used) < len(d):  # a sparse target: its offsets on the points it moves only
+                bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(used.astype(np.int32)))
+                d = d[used]
+            bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(d)))
             targets.append(bs.GetPath())
         bind.CreateBlendShapeTargetsRel().SetTargets(targets)
+    from skingim.export.gltf import surface_of
+
+    sf = surface_of(surface)
     if path.endswith(".usdz"):
-        _save_usdz(stage, path)
+        _save_usdz(stage, path, lambda folder: _materials(stage, mesh, sf, rig.F, folder))
     else:
+        _materials(stage, mesh, sf, rig.F, None)
         stage.GetRootLayer().Save()
 
 
-def _save_usdz(stage, path: str) -> None:
-    """A .usdz package of the in-memory stage (its crate layer as the package's only file)."""
+def _materials(stage, mesh, sf, F, folder) -> None:
+    """The surface's glTF materials as UsdPreviewSurface materials under /Root/Materials (base colour,
+    metallic, roughness, opacity, emissive factors), bound to the mesh, or to face subsets
+    (GeomSubset, family materialBind) when its faces have several. The base colour texture is an
+    UsdUVTexture on primvar ``st`` where its image can travel with the file: in a .usdz (`folder`:
+    where the package's files are gathered); a .usda / .usdc keeps the factors only."""
+    if sf is None or not sf.materials:
+        return
+    from pxr import Gf, Sdf, UsdGeom, UsdShade, Vt
+
+    from skingim.codec.surface import base_color_image, image_file_name
+    from skingim.export.gltf import face_groups
+
+    C3, FL = Sdf.ValueTypeNames.Color3f, Sdf.ValueTypeNames.Float
+    mats = []
+    for i, m in enumerate(sf.materials):
+        mp = f"/Root/Materials/material{i}"
+        mat = UsdShade.Material.Define(stage, mp)
+        sh = UsdShade.Shader.Define(stage, mp + "/PreviewSurface")
+        sh.CreateIdAttr("UsdPreviewSurface")
+        pbr = m.get("pbrMetallicRoughness", {}) or {}
+        f = [float(x) for x in pbr.get("baseColorFactor", [1.0, 1.0, 1.0, 1.0])]
+        sh.CreateInput("diffuseColor", C3).Set(Gf.Vec3f(*f[:3]))
+        sh.CreateInput("metallic", FL).Set(float(pbr.get("metallicFactor", 1.0)))
+        sh.CreateInput("roughness", FL).Set(float(pbr.get("roughnessFactor", 1.0)))
+        emissive = [float(x) for x in m.get("emissiveFactor", [0.0, 0.0, 0.0])]
+        sh.CreateInput("emissiveColor", C3).Set(Gf.Vec3f(*emissive))
+        if m.get("alphaMode", "OPAQUE") != "OPAQUE":
+            sh.CreateInput("opacity", FL).Set(f[3])
+        img = base_color_image(sf, m)
+        if folder is not None and img is not None:
+            name = image_file_name(img, sf.images[img][0])
+            with open(f"{folder}/{name}", "wb") as fh:
+                fh.write(bytes(sf.images[img][1]))
+            reader = UsdShade.Shader.Define(stage, mp + "/st")
+            reader.CreateIdAttr("UsdPrimvarReader_float2")
+            reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+            uvt = UsdShade.Shader.Define(stage, mp + "/baseColor")
+            uvt.CreateIdAttr("UsdUVTexture")
+            uvt.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./{name}")
+            uvt.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+            uvt.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*f))
+            uvt.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(),
+                                                                             "result")
+            uvt.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+            sh.CreateInput("diffuseColor", C3).ConnectToSource(uvt.ConnectableAPI(), "rgb")
+        mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+        mats.append(mat)
+    groups = face_groups(np.asarray(F), sf)
+    api = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+    if len(groups) == 1 and groups[0][0] is not None:
+        api.Bind(mats[groups[0][0]])
+        return
+    for material, faces in groups:
+        if material is None:
+            continue
+        sub = api.CreateMaterialBindSubset(f"material{material}",
+                                           Vt.IntArray.FromNumpy(faces.astype(np.int32)), UsdGeom.Tokens.face)
+        UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(mats[material])
+
+
+def _save_usdz(stage, path: str, gather=None) -> None:
+    """A .usdz package of the in-memory stage (its crate layer and the files `gather(folder)` writes
+    beside it, e.g. texture images)."""
     import os
     import tempfile
 
@@ -121,6 +195,8 @@ def _save_usdz(stage, path: str) -> None:
     folder = tempfile.mkdtemp(prefix=".skingim-usdz-", dir=os.path.dirname(os.path.abspath(path)))
     try:
         crate = os.path.join(folder, "skingim.usdc")
+        if gather is not None:
+            gather(folder)
         stage.GetRootLayer().Export(crate)
         if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(crate), path):
             raise SkingimError(f"{path}: usd-core could not package the .usdz")

@@ -236,6 +236,65 @@ def test_scaled_joints_are_written_as_two_nodes(tmp_path):
     assert rep["errors"] == 0 and rep["warnings"] == 0, rep
 
 
+def _two_materials(rig):
+    """A surface for the tube: UVs, and two materials (the first half of the faces red, the rest blue)."""
+    from skingim.animation import Surface
+
+    m = len(rig.F)
+    mats = [{"name": c, "pbrMetallicRoughness": {"baseColorFactor": f, "metallicFactor": 0.0}}
+            for c, f in (("red", [1.0, 0.0, 0.0, 1.0]), ("blue", [0.0, 0.0, 1.0, 1.0]))]
+    uv = (rig.X[:, :2] - rig.X[:, :2].min(0)) / np.ptp(rig.X[:, :2], axis=0)
+    return Surface(uv=[uv], materials=mats, face_material=(np.arange(m) >= m // 2).astype(np.int64))
+
+
+def _glb_json(path) -> dict:
+    import struct
+
+    data = Path(path).read_bytes()
+    n = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + n])
+
+
+@needs_npm
+def test_materials_split_primitives_sparse_morphs_and_pivots(tmp_path):
+    """Two face materials give two primitives sharing the vertices, skin and morph targets; morph
+    targets on few vertices are sparse accessors; joints carry their pivots (inverse binds are
+    translations). The validator is clean and three.js's positions (node), plain and after gltfpack
+    (which splits the primitives' vertices), are the rig's."""
+    from skingim.export.compress import gltfpack, match_errors_pct, three_positions
+    from skingim.export.gltf import mesh_attributes, write_gltf
+    from skingim.export.rig import fit_morphs, frame_diagonals, rig_positions
+
+    rig, P = _synthetic(morphs=2)  # the morph fields move the vertices above z = 1.2 only
+    fitted, err = fit_morphs(rig, P, 0.05)  # supported on the vertices that need them
+    assert fitted.n_morphs == 2
+    sf = _two_materials(fitted)
+    glb = tmp_path / "m.glb"
+    with open(glb, "wb") as fh:
+        write_gltf(fitted, fh, "glb", mesh_attributes(fitted.X, fitted.F, sf, "auto"), sf)
+    g = _glb_json(glb)
+    prims = g["meshes"][0]["primitives"]
+    assert [p["material"] for p in prims] == [0, 1] and [m["name"] for m in g["materials"]] == ["red", "blue"]
+    assert [g["accessors"][p["indices"]]["count"] for p in prims] == [3 * (len(rig.F) // 2)] * 2
+    assert prims[0]["attributes"] == prims[1]["attributes"] and "NORMAL" not in prims[0]["attributes"]
+    moved = int((np.abs(fitted.morphs).max(axis=(0, 2)) > 0).sum())
+    assert 0 < moved < len(rig.X) / 2
+    for t in prims[0]["targets"]:
+        acc = g["accessors"][t["POSITION"]]
+        assert "bufferView" not in acc and acc["sparse"]["count"] <= moved
+    rep = _validate(glb)[0]
+    assert rep["errors"] == 0 and rep["warnings"] == 0, rep
+    Z = np.stack([rig_positions(fitted, f) for f in range(fitted.n_frames)])
+    Y = three_positions(str(glb))
+    assert Y.shape == Z.shape and np.abs(Y - Z).max() < 1e-5 * np.ptp(Z, axis=1).max()
+    packed = tmp_path / "p.glb"
+    gltfpack(str(glb), str(packed), "meshopt", ["-vp", "16"])
+    assert len(_glb_json(packed)["meshes"][0]["primitives"]) == 2
+    Y = three_positions(str(packed))
+    assert Y.shape[1] >= len(rig.X)  # both primitives' vertices
+    assert match_errors_pct(Z, Y, frame_diagonals(Z)).max() < 0.01
+
+
 # ------------------------------------------------------------------------------------------------
 # real data
 

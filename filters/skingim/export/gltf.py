@@ -186,6 +186,7 @@ class _Blob:
                        sparse=Sparse(count=len(used), indices=AccessorSparseIndices(
                            bufferView=views[0], componentType=USHORT if it is np.uint16 else UINT),
                            values=AccessorSparseValues(bufferView=views[1])))
+        acc.byteOffset = None  # no bufferView: all zeros but the sparse rows
         self.g.accessors.append(acc)
         return len(self.g.accessors) - 1
 

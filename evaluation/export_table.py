@@ -283,8 +283,8 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", nargs="+", default=list(DATASETS))
     ap.add_argument("--out", default=str(ROOT / "results" / "export.md"))
     ap.add_argument("--screenshot", default=str(ROOT / "results" / "export_three.png"))
-    ap.add_argument("--rows", help="render the table from these JSON lines (this script's stdout) "
-                    "instead of measuring")
+    ap.add_argument("--rows", help="render the table from these JSON lines (export_rows.jsonl, written "
+                    "beside --out by a measuring run) instead of measuring")
     args = ap.parse_args(argv)
     root = Path(os.environ.get("SKINGIM_DATASETS", ROOT.parent / "shared" / "datasets"))
     rows = []
@@ -294,14 +294,19 @@ def main(argv=None) -> int:
         if Path(args.screenshot).is_file():
             png = os.path.relpath(args.screenshot, Path(args.out).parent)
     else:
-        with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp:
+        rows_file = Path(args.out).with_name("export_rows.jsonl")
+        with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp, \
+                open(str(rows_file) + ".part", "w") as fh:
             for name in args.datasets:
                 row = measure(name, root / DATASETS[name], args.bound, Path(tmp))
-                print(json.dumps(row), flush=True)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
                 rows.append(row)
             if args.screenshot and "horse_gallop" in args.datasets:
                 screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
                 png = os.path.relpath(args.screenshot, Path(args.out).parent)
+    if not args.rows:
+        os.replace(str(rows_file) + ".part", rows_file)
     prov = provenance()
     command = "python evaluation/export_table.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_markdown(rows, prov, Path(args.out), command.strip(), png)

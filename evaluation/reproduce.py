@@ -6,7 +6,8 @@ hash of its inputs (sha256 of the dataset file), its parameters and the version 
 here), so a rerun after a small change redoes only the jobs that change touches. Jobs run in 2
 worker processes (the machine has 2 cores); a progress bar counts them. The report
 (`evaluation.reproduce_report`) then writes the Markdown tables, CSVs, PNG figures and
-results/README.md from the cached results.
+results/README.md from the cached results; last, `evaluation.export_table` measures `skingim export`
+on the export datasets asked for (results/export.md, not cached; skipped with --quick).
 
 Measurement (the same for every method; `skingim.metrics` definitions):
 
@@ -54,6 +55,7 @@ CACHE = RESULTS / "cache"
 # bump on a change here
 EVAL_VERSION = {"decomp": 1, "ours": 3, "draco": 1, "sma": 1, "skinres": 1, "pca": 2, "scene": 1,
                 "gltfpack": 1}
+EXPORT_DATASETS = ("horse_gallop", "chicken_crossing", "elastic_cow", "horse_collapse", "cesiumman")
 HD_FRAMES = 32
 HD_FRAMES_WIDE = 12  # widths >= 512: reconstructions of ~250k vertices, ~3 s per Hausdorff frame
 HD_SAMPLE_CAP = 200_000
@@ -629,6 +631,16 @@ def main(argv=None) -> int:
         write_assets(Path(args.out), datasets, frames, cached, source_path)
     except Exception:  # a missing job (failed above) leaves the asset table out, not the report
         failures.append(("assets", {"dataset": "-"}, traceback.format_exc(limit=4)))
+    export_sets = [d for d in datasets if d in EXPORT_DATASETS]
+    if export_sets and not args.report_only and frames is None:
+        # results/export.md: `skingim export` on the same data (evaluation/export_table.py)
+        from evaluation import export_table
+
+        try:
+            export_table.main(["--datasets", *export_sets, "--out", str(Path(args.out) / "export.md"),
+                               "--screenshot", str(Path(args.out) / "export_three.png")])
+        except Exception:
+            failures.append(("export", {"dataset": ",".join(export_sets)}, traceback.format_exc(limit=4)))
     for k, p, err in failures:
         sys.stderr.write(f"FAILED {k} {json.dumps(p)}\n{err}\n")
     return 0

@@ -188,6 +188,22 @@ def test_rig_of_an_input_skin_needs_no_morphs():
     assert fitted.n_morphs == 0 and 0 < err.max() < BOUND / 3
 
 
+def test_idle_joints_are_dropped():
+    """A joint that moves no vertex is left out (joint indices renumbered), the skin unchanged."""
+    from skingim.export.rig import drop_idle_joints, rig_positions
+
+    rig, _ = _synthetic(morphs=0)
+    k = rig.n_frames
+    rig.R = np.concatenate([np.broadcast_to(np.eye(3), (k, 1, 3, 3)), rig.R], axis=1)  # joint 0: idle
+    rig.T = np.concatenate([np.ones((k, 1, 3)), rig.T], axis=1)
+    rig.joints = np.where(rig.weights > 0, rig.joints + 1, 0)
+    rig.names = ["idle", "a", "b"]
+    got = drop_idle_joints(rig)
+    assert got.n_joints == 2 and got.names == ["a", "b"]
+    for f in range(k):
+        assert np.allclose(rig_positions(got, f), rig_positions(rig, f))
+
+
 def test_weights_quantized_to_bytes_sum_to_255():
     from skingim.export.rig import quantize_weights
 
@@ -441,6 +457,88 @@ def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, se
             assert (err <= allowed).all(), (name, key, err.max(), rep[key]["max_error_pct"])
             sys.stderr.write(f"three.js {name} {key}: max error {err.max():.4f} % "
                              f"(reported {rep[key]['max_error_pct']:.4f} %)\n")
+
+
+@pytest.fixture(scope="module")
+def cesiumman(exports, datasets):
+    """CesiumMan (a skinned, textured glTF) exported to glb, meshopt glb and usdz beside the clips."""
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_prepared, prepare
+
+    out, _ = exports
+    src = datasets / "cesiumman" / "CesiumMan.glb"
+    if not src.is_file():
+        pytest.skip(f"dataset {src} is missing")
+    prep = prepare(src, EncodeSettings(target_error=BOUND))
+    rep = {"glb": export_prepared(prep, out / "cesiumman.glb"),
+           "usdz": export_prepared(prep, out / "cesiumman.usdz")}
+    if NODE and (MODULES / "gltfpack").is_dir():
+        rep["meshopt"] = export_prepared(prep, out / "cesiumman_meshopt.glb", compress="meshopt")
+    return out, prep, rep
+
+
+@needs_npm
+def test_cesiumman_keeps_its_material_and_texture(cesiumman):
+    """The input's material (pbrMetallicRoughness with its base colour texture), sampler and JPEG go
+    into the glb as they were (the image bytes identical), the validator is clean, gltfpack keeps
+    them; the usdz binds a UsdPreviewSurface whose UsdUVTexture reads the packaged JPEG."""
+    import zipfile
+
+    from pxr import Usd, UsdShade
+
+    out, prep, rep = cesiumman
+    sf = prep.surface
+    assert sf is not None and len(sf.materials) == 1 and sf.images[0][0] == "image/jpeg"
+    for key in ("glb", "meshopt", "usdz"):
+        assert rep[key]["bound_reached"] and rep[key]["max_error_pct"] <= BOUND, (key, rep[key])
+    g = _glb_json(out / "cesiumman.glb")
+    (prim,) = g["meshes"][0]["primitives"]
+    mat = g["materials"][prim["material"]]
+    assert mat["name"] == sf.materials[0]["name"]
+    tex = g["textures"][mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+    img = g["images"][tex["source"]]
+    assert img["mimeType"] == "image/jpeg" and g["samplers"][tex["sampler"]] == sf.samplers[0]
+    assert {"NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0"} <= set(prim["attributes"])
+    data = (out / "cesiumman.glb").read_bytes()
+    view = g["bufferViews"][img["bufferView"]]
+    bin0 = 20 + int.from_bytes(data[12:16], "little") + 8
+    assert data[bin0 + view.get("byteOffset", 0):][:view["byteLength"]] == sf.images[0][1]
+    r = _validate(out / "cesiumman.glb")[0]
+    assert r["errors"] == 0 and r["warnings"] == 0, r
+    r = _validate(out / "cesiumman_meshopt.glb")[0]
+    assert r["errors"] == 0 and r["warnings"] <= 2, r
+    gm = _glb_json(out / "cesiumman_meshopt.glb")
+    assert len(gm["images"]) == 1 and gm["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]
+    stage = Usd.Stage.Open(str(out / "cesiumman.usdz"))
+    bound, _ = UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/Root/Mesh")).ComputeBoundMaterial()
+    assert bound and bound.GetPath().name == "material0"
+    shader = UsdShade.Shader(stage.GetPrimAtPath(bound.GetPath().AppendChild("baseColor")))
+    asset = shader.GetInput("file").Get().path
+    with zipfile.ZipFile(out / "cesiumman.usdz") as z:
+        name = asset.lstrip("./")
+        assert z.read(name) == sf.images[0][1]
+
+
+@needs_npm
+@needs_browser
+@pytest.mark.player
+def test_three_plays_cesiumman_with_its_texture(browser, server, cesiumman):
+    """GLTFLoader in Chromium loads CesiumMan's exports with their texture decoded (the page keeps
+    the file's textured material) and three's skinning matches the input within the reported error."""
+    from skingim.export.compress import match_errors_pct
+    from skingim.export.rig import frame_diagonals
+
+    base, _, _ = server
+    _, prep, rep = cesiumman
+    d = frame_diagonals(prep.P)
+    for key, fname in (("glb", "cesiumman.glb"), ("meshopt", "cesiumman_meshopt.glb")):
+        api = _page(browser, f"{base}/three.html?src=/files/{fname}")
+        assert api["state"] == "ready", api
+        info = api["info"]
+        assert info["texture"] and info["texture"]["width"] >= 256 and info["texture"]["height"] >= 256, info
+        Y = _three_positions(browser, list(range(FRAMES)), info["vertices"])
+        err = match_errors_pct(prep.P[:FRAMES], Y, d[:FRAMES])
+        assert (err <= np.asarray(rep[key]["frame_errors_pct"][:FRAMES]) + SLACK).all(), (key, err.max())
 
 
 @pytest.fixture(scope="module")

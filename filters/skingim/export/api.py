@@ -25,7 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from skingim.errors import SkingimError
-from skingim.export.rig import MAX_MORPHS, Rig, fit_morphs, frame_diagonals, rig_from_decoder
+from skingim.export.rig import (
+    MAX_MORPHS,
+    Rig,
+    drop_idle_joints,
+    fit_morphs,
+    frame_diagonals,
+    rig_from_decoder,
+)
 
 __all__ = ["FORMATS", "Prepared", "prepare", "export_animation", "export_prepared", "output_format",
            "COMPRESS_TRIES", "GLTFPACK_LADDER"]
@@ -85,6 +92,9 @@ def prepare(src, settings=None, progress=None) -> Prepared:
     rig, P, info, anim, surface = _rig_of(str(src), s, progress)
     if rig.n_frames != len(P):
         raise SkingimError(f"{src}: {rig.n_frames} poses for {len(P)} frames")
+    b = rig.n_joints
+    rig = drop_idle_joints(rig)
+    info["joints_dropped"] = b - rig.n_joints
     target = s.target_error if s.target_error is not None else s.threshold_pct
     return Prepared(str(src), rig, P, target, info, anim, time.perf_counter() - t0, surface=surface)
 

@@ -27,7 +27,8 @@ import numpy as np
 
 from skingim.errors import SkingimError
 
-__all__ = ["Rig", "MAX_MORPHS", "INFLUENCES", "rig_from_decoder", "rig_from_skeleton", "blend",
+__all__ = ["Rig", "MAX_MORPHS", "INFLUENCES", "drop_idle_joints",
+           "rig_from_decoder", "rig_from_skeleton", "blend",
            "bind_displacements",
            "fit_morphs", "quantize_weights", "rig_positions", "frame_errors_pct", "frame_diagonals",
            "quats_from_matrices", "matrices_from_quats",
@@ -290,6 +291,21 @@ def _fit_support(base: Rig, P, diags, E, sup, target_pct, count, max_morphs) -> 
         else:
             lo = m + 1
     return best[1], best[2]
+
+
+def drop_idle_joints(rig: Rig) -> Rig:
+    """The rig without the joints that move no vertex (no influence whose byte weight is above zero):
+    each costs a node, two animation channels and their samplers in a file, and changes nothing. The
+    remaining joints keep their order; the joint indices are renumbered."""
+    wq = quantize_weights(rig.weights)
+    used = np.zeros(rig.n_joints, dtype=bool)
+    used[rig.joints[wq > 0]] = True
+    if used.all() or not used.any():
+        return rig
+    new = np.cumsum(used) - 1
+    joints = np.where(wq > 0, new[rig.joints], 0)
+    return dataclasses.replace(rig, joints=joints, R=rig.R[:, used], T=rig.T[:, used],
+                               names=[nm for nm, u in zip(rig.names, used, strict=True) if u])
 
 
 def rig_from_decoder(dec) -> Rig:

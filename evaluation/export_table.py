@@ -231,9 +231,12 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         "values evaluated); *meshopt* is the glb packed by gltfpack (KHR_mesh_quantization + "
         "EXT_meshopt_compression), its error measured on the positions three.js computes from it "
         "(skinning and morph targets, `SkinnedMesh.getVertexPosition`), vertices matched after gltfpack's "
-        "reordering; *usdc* is checked on UsdSkel's own baked points. *.sgim* is `skingim encode "
-        "--target-error` with the encoder's defaults; Draco is every frame coded alone at the fewest "
-        "quantization bits that keep the bound.",
+        "reordering; *usdc* is checked on UsdSkel's own baked points. The meshopt glb is the first of "
+        "gltfpack's quantizations (`GLTFPACK_LADDER`, cheapest first) whose three.js positions keep the "
+        "bound. Normals are written when the input has them (`--normals auto`; the vertex caches have "
+        "none, CesiumMan has). *.sgim* is `skingim encode "
+        "--target-error` with the encoder's defaults (CesiumMan: with its JPEG, as the glb); Draco is "
+        "every frame coded alone at the fewest quantization bits that keep the bound.",
         "",
         "| data | frames x vertices | bound % | reached "
         "| max error % glb / meshopt (three.js) / usdc (UsdSkel) | joints | morph targets | glb bytes "

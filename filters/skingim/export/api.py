@@ -42,13 +42,11 @@ COMPRESS_TRIES = 4  # packings with tighter morph fits (after the last rung of `
 # gltfpack's quantization, tried cheapest first until the packed file keeps the bound: position bits
 # (-vp; the morph targets share the position grid, so many of them add up its rounding), translation
 # and rotation bits of the joint animation (-at, -ar; rotations about the joints' pivots)
-GLTFPACK_LADDER = (
-    ("-vp", "10", "-at", "12", "-ar", "10"),
-    ("-vp", "11", "-at", "12", "-ar", "10"),
-    ("-vp", "12", "-at", "12", "-ar", "11"),
-    ("-vp", "14", "-at", "16", "-ar", "12"),
-    ("-vp", "16", "-at", "16", "-ar", "14"),
-)
+GLTFPACK_LADDER = tuple(
+    ("-vp", str(vp), "-at", str(at), "-ar", str(ar))
+    for vp, at, ar in ((10, 12, 10), (10, 16, 12), (11, 12, 10), (11, 16, 12), (12, 12, 10), (12, 16, 12),
+                       (14, 16, 12), (16, 16, 14))
+)  # by position bits first: they cost the most (the morph targets are on their grid)
 
 
 def output_format(path) -> str:

@@ -89,16 +89,25 @@ def glb_bytes_by_kind(path) -> dict:
                                          for x in ("indices", "values")]
         for v in views:
             if v is not None:
-                view_kind.setdefault(v, kind.get(i, "other"))
+                view_kind.setdefault(v, set()).add(kind.get(i, "other"))
     for im in g.get("images", []):
         if "bufferView" in im:
-            view_kind[im["bufferView"]] = "images"
+            view_kind[im["bufferView"]] = {"images"}
     out = {"json": js}
     for i, v in enumerate(g.get("bufferViews", [])):
         ext = v.get("extensions", {}).get("EXT_meshopt_compression")
-        k = view_kind.get(i, "other")
+        # gltfpack packs accessors of one stride into one view (positions with morph targets)
+        k = " + ".join(sorted(_merged(view_kind.get(i, {"other"}))))
         out[k] = out.get(k, 0) + (ext["byteLength"] if ext else v["byteLength"])
     return out
+
+
+def _merged(kinds: set) -> set:
+    """Kinds of one buffer view, positions and morph targets counted together (`POSITION_KINDS`)."""
+    return {"position + morph targets" if k in POSITION_KINDS else k for k in kinds}
+
+
+POSITION_KINDS = ("position", "morph targets")
 
 
 def validate(paths: list) -> list:
@@ -261,12 +270,17 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         a, b = r["validator"]
         lines.append(f"* {r['data']}: glb {a['errors']} / {a['warnings']}; meshopt {b['errors']} / "
                      f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})")
-    kinds = ["json", "position", "normal", "texcoord", "joints", "weights", "morph targets", "indices",
+    kinds = ["json", "position + morph targets", "normal", "texcoord", "joints", "weights", "indices",
              "inverse binds", "animation translation", "animation rotation", "animation scale",
              "animation weights", "animation times", "images"]
+    for r in rows:  # rows measured before positions and morph targets were counted together
+        b = r.get("meshopt_bytes_by_kind", {})
+        if "position" in b or "morph targets" in b:
+            b["position + morph targets"] = b.pop("position", 0) + b.pop("morph targets", 0)
     kinds = [k for k in kinds if any(k in r.get("meshopt_bytes_by_kind", {}) for r in rows)]
     lines += ["", "Where the meshopt glb's bytes go (its JSON chunk and its buffer views by content, "
-              "compressed bytes; gltfpack's quantization options chosen by the export):", "",
+              "compressed bytes; positions and morph targets together, as gltfpack packs them in "
+              "shared buffer views; the quantization options the export chose):", "",
               "| data | gltfpack options | " + " | ".join(kinds) + " |",
               "|---|---|" + "---|" * len(kinds)]
     for r in rows:

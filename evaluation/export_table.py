@@ -58,6 +58,58 @@ def draco_at_bound(P: np.ndarray, F: np.ndarray, bound: float) -> dict:
     return {"bits": None, "bytes": None, "max_error_pct": None}
 
 
+def glb_bytes_by_kind(path) -> dict:
+    """Bytes of a glb by what they hold: its JSON chunk and, per kind of accessor (vertex attributes,
+    morph targets, indices, inverse binds, animation times / translations / rotations / weights,
+    images), the buffer views' bytes as stored (EXT_meshopt_compression's compressed lengths)."""
+    import struct
+
+    data = Path(path).read_bytes()
+    js = struct.unpack_from("<I", data, 12)[0]
+    g = json.loads(data[20:20 + js])
+    kind = {}
+    for m in g.get("meshes", []):
+        for p in m["primitives"]:
+            for a, i in p["attributes"].items():
+                kind[i] = a.split("_")[0].lower()
+            kind[p.get("indices")] = "indices"
+            for t in p.get("targets", []):
+                for i in t.values():
+                    kind[i] = "morph targets"
+    for sk in g.get("skins", []):
+        kind[sk.get("inverseBindMatrices")] = "inverse binds"
+    for an in g.get("animations", []):
+        for ch in an["channels"]:
+            smp = an["samplers"][ch["sampler"]]
+            kind[smp["input"]] = "animation times"
+            kind[smp["output"]] = "animation " + ch["target"]["path"]
+    view_kind = {}
+    for i, a in enumerate(g.get("accessors", [])):
+        views = [a.get("bufferView")] + [a.get("sparse", {}).get(x, {}).get("bufferView")
+                                         for x in ("indices", "values")]
+        for v in views:
+            if v is not None:
+                view_kind.setdefault(v, set()).add(kind.get(i, "other"))
+    for im in g.get("images", []):
+        if "bufferView" in im:
+            view_kind[im["bufferView"]] = {"images"}
+    out = {"json": js}
+    for i, v in enumerate(g.get("bufferViews", [])):
+        ext = v.get("extensions", {}).get("EXT_meshopt_compression")
+        # gltfpack packs accessors of one stride into one view (positions with morph targets)
+        k = " + ".join(sorted(_merged(view_kind.get(i, {"other"}))))
+        out[k] = out.get(k, 0) + (ext["byteLength"] if ext else v["byteLength"])
+    return out
+
+
+def _merged(kinds: set) -> set:
+    """Kinds of one buffer view, positions and morph targets counted together (`POSITION_KINDS`)."""
+    return {"position + morph targets" if k in POSITION_KINDS else k for k in kinds}
+
+
+POSITION_KINDS = ("position", "morph targets")
+
+
 def validate(paths: list) -> list:
     """The Khronos glTF-Validator's report of each file (player/tools/gltf_validate.cjs)."""
     run = subprocess.run(["node", str(ROOT / "player" / "tools" / "gltf_validate.cjs"), *map(str, paths)],
@@ -100,6 +152,9 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
         "glb_bytes": plain["bytes"], "glb_meshopt_bytes": packed["bytes"], "usdc_bytes": usd["bytes"],
         "sgim_bytes": int(enc["bytes_total"]), "sgim_rest_domain": enc["rest_domain"],
         "gltfpack_buffers": packed.get("gltfpack", {}).get("gltfpack", {}),
+        "gltfpack_options": packed.get("gltfpack", {}).get("options"),
+        "meshopt_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}_meshopt.glb"),
+        "glb_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}.glb"),
         "draco": draco_at_bound(P, anim.F, bound), "seconds": time.perf_counter() - t0,
         "validator": [{key: r[key] for key in ("errors", "warnings", "infos")}
                       | {"codes": sorted({m["code"] for m in r["messages"]})} for r in report],
@@ -185,9 +240,12 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         "values evaluated); *meshopt* is the glb packed by gltfpack (KHR_mesh_quantization + "
         "EXT_meshopt_compression), its error measured on the positions three.js computes from it "
         "(skinning and morph targets, `SkinnedMesh.getVertexPosition`), vertices matched after gltfpack's "
-        "reordering; *usdc* is checked on UsdSkel's own baked points. *.sgim* is `skingim encode "
-        "--target-error` with the encoder's defaults; Draco is every frame coded alone at the fewest "
-        "quantization bits that keep the bound.",
+        "reordering; *usdc* is checked on UsdSkel's own baked points. The meshopt glb is the first of "
+        "gltfpack's quantizations (`GLTFPACK_LADDER`, cheapest first) whose three.js positions keep the "
+        "bound. Normals are written when the input has them (`--normals auto`; the vertex caches have "
+        "none, CesiumMan has). *.sgim* is `skingim encode "
+        "--target-error` with the encoder's defaults (CesiumMan: with its JPEG, as the glb); Draco is "
+        "every frame coded alone at the fewest quantization bits that keep the bound.",
         "",
         "| data | frames x vertices | bound % | reached "
         "| max error % glb / meshopt (three.js) / usdc (UsdSkel) | joints | morph targets | glb bytes "
@@ -212,13 +270,23 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         a, b = r["validator"]
         lines.append(f"* {r['data']}: glb {a['errors']} / {a['warnings']}; meshopt {b['errors']} / "
                      f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})")
-    lines += ["", "gltfpack's buffers of the meshopt glb (bytes):", "",
-              "| data | JSON | vertex | index | animation |", "|---|---|---|---|---|"]
+    kinds = ["json", "position + morph targets", "normal", "texcoord", "joints", "weights", "indices",
+             "inverse binds", "animation translation", "animation rotation", "animation scale",
+             "animation weights", "animation times", "images"]
+    for r in rows:  # rows measured before positions and morph targets were counted together
+        b = r.get("meshopt_bytes_by_kind", {})
+        if "position" in b or "morph targets" in b:
+            b["position + morph targets"] = b.pop("position", 0) + b.pop("morph targets", 0)
+    kinds = [k for k in kinds if any(k in r.get("meshopt_bytes_by_kind", {}) for r in rows)]
+    lines += ["", "Where the meshopt glb's bytes go (its JSON chunk and its buffer views by content, "
+              "compressed bytes; positions and morph targets together, as gltfpack packs them in "
+              "shared buffer views; the quantization options the export chose):", "",
+              "| data | gltfpack options | " + " | ".join(kinds) + " |",
+              "|---|---|" + "---|" * len(kinds)]
     for r in rows:
-        b = r["gltfpack_buffers"]
-        bb = b.get("buffers", {})
-        lines.append(f"| {r['data']} | {b.get('json', 0):,} | {bb.get('vertex', 0):,} | "
-                     f"{bb.get('index', 0):,} | {bb.get('animation', 0):,} |")
+        b = r.get("meshopt_bytes_by_kind", {})
+        lines.append(f"| {r['data']} | `{r.get('gltfpack_options') or ''}` | "
+                     + " | ".join(f"{b.get(k, 0):,}" for k in kinds) + " |")
     if png:
         lines += ["", f"![the meshopt glb of horse_gallop in three.js]({png})", "",
                   f"`{png}`: the meshopt glb of horse_gallop, frame 10, in player/three.html (three.js "
@@ -232,8 +300,8 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", nargs="+", default=list(DATASETS))
     ap.add_argument("--out", default=str(ROOT / "results" / "export.md"))
     ap.add_argument("--screenshot", default=str(ROOT / "results" / "export_three.png"))
-    ap.add_argument("--rows", help="render the table from these JSON lines (this script's stdout) "
-                    "instead of measuring")
+    ap.add_argument("--rows", help="render the table from these JSON lines (export_rows.jsonl, written "
+                    "beside --out by a measuring run) instead of measuring")
     from skingim.datasets import datasets_dir
 
     args = ap.parse_args(argv)
@@ -245,14 +313,19 @@ def main(argv=None) -> int:
         if Path(args.screenshot).is_file():
             png = os.path.relpath(args.screenshot, Path(args.out).parent)
     else:
-        with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp:
+        rows_file = Path(args.out).with_name("export_rows.jsonl")
+        with tempfile.TemporaryDirectory(prefix="skingim-export-") as tmp, \
+                open(str(rows_file) + ".part", "w") as fh:
             for name in args.datasets:
                 row = measure(name, root / DATASETS[name], args.bound, Path(tmp))
-                print(json.dumps(row), flush=True)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
                 rows.append(row)
             if args.screenshot and "horse_gallop" in args.datasets:
                 screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
                 png = os.path.relpath(args.screenshot, Path(args.out).parent)
+    if not args.rows:
+        os.replace(str(rows_file) + ".part", rows_file)
     prov = provenance()
     command = "python evaluation/export_table.py " + " ".join(argv if argv is not None else sys.argv[1:])
     write_markdown(rows, prov, Path(args.out), command.strip(), png)

@@ -188,6 +188,22 @@ def test_rig_of_an_input_skin_needs_no_morphs():
     assert fitted.n_morphs == 0 and 0 < err.max() < BOUND / 3
 
 
+def test_idle_joints_are_dropped():
+    """A joint that moves no vertex is left out (joint indices renumbered), the skin unchanged."""
+    from skingim.export.rig import drop_idle_joints, rig_positions
+
+    rig, _ = _synthetic(morphs=0)
+    k = rig.n_frames
+    rig.R = np.concatenate([np.broadcast_to(np.eye(3), (k, 1, 3, 3)), rig.R], axis=1)  # joint 0: idle
+    rig.T = np.concatenate([np.ones((k, 1, 3)), rig.T], axis=1)
+    rig.joints = np.where(rig.weights > 0, rig.joints + 1, 0)
+    rig.names = ["idle", "a", "b"]
+    got = drop_idle_joints(rig)
+    assert got.n_joints == 2 and got.names == ["a", "b"]
+    for f in range(k):
+        assert np.allclose(rig_positions(got, f), rig_positions(rig, f))
+
+
 def test_weights_quantized_to_bytes_sum_to_255():
     from skingim.export.rig import quantize_weights
 
@@ -236,6 +252,65 @@ def test_scaled_joints_are_written_as_two_nodes(tmp_path):
     assert rep["errors"] == 0 and rep["warnings"] == 0, rep
 
 
+def _two_materials(rig):
+    """A surface for the tube: UVs, and two materials (the first half of the faces red, the rest blue)."""
+    from skingim.animation import Surface
+
+    m = len(rig.F)
+    mats = [{"name": c, "pbrMetallicRoughness": {"baseColorFactor": f, "metallicFactor": 0.0}}
+            for c, f in (("red", [1.0, 0.0, 0.0, 1.0]), ("blue", [0.0, 0.0, 1.0, 1.0]))]
+    uv = (rig.X[:, :2] - rig.X[:, :2].min(0)) / np.ptp(rig.X[:, :2], axis=0)
+    return Surface(uv=[uv], materials=mats, face_material=(np.arange(m) >= m // 2).astype(np.int64))
+
+
+def _glb_json(path) -> dict:
+    import struct
+
+    data = Path(path).read_bytes()
+    n = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + n])
+
+
+@needs_npm
+def test_materials_split_primitives_sparse_morphs_and_pivots(tmp_path):
+    """Two face materials give two primitives sharing the vertices, skin and morph targets; morph
+    targets on few vertices are sparse accessors; joints carry their pivots (inverse binds are
+    translations). The validator is clean and three.js's positions (node), plain and after gltfpack
+    (which splits the primitives' vertices), are the rig's."""
+    from skingim.export.compress import gltfpack, match_errors_pct, three_positions
+    from skingim.export.gltf import mesh_attributes, write_gltf
+    from skingim.export.rig import fit_morphs, frame_diagonals, rig_positions
+
+    rig, P = _synthetic(morphs=2)  # the morph fields move the vertices above z = 1.2 only
+    fitted, err = fit_morphs(rig, P, 0.05)  # supported on the vertices that need them
+    assert fitted.n_morphs == 2
+    sf = _two_materials(fitted)
+    glb = tmp_path / "m.glb"
+    with open(glb, "wb") as fh:
+        write_gltf(fitted, fh, "glb", mesh_attributes(fitted.X, fitted.F, sf, "auto"), sf)
+    g = _glb_json(glb)
+    prims = g["meshes"][0]["primitives"]
+    assert [p["material"] for p in prims] == [0, 1] and [m["name"] for m in g["materials"]] == ["red", "blue"]
+    assert [g["accessors"][p["indices"]]["count"] for p in prims] == [3 * (len(rig.F) // 2)] * 2
+    assert prims[0]["attributes"] == prims[1]["attributes"] and "NORMAL" not in prims[0]["attributes"]
+    moved = int((np.abs(fitted.morphs).max(axis=(0, 2)) > 0).sum())
+    assert 0 < moved < len(rig.X) / 2
+    for t in prims[0]["targets"]:
+        acc = g["accessors"][t["POSITION"]]
+        assert "bufferView" not in acc and acc["sparse"]["count"] <= moved
+    rep = _validate(glb)[0]
+    assert rep["errors"] == 0 and rep["warnings"] == 0, rep
+    Z = np.stack([rig_positions(fitted, f) for f in range(fitted.n_frames)])
+    Y = three_positions(str(glb))
+    assert Y.shape == Z.shape and np.abs(Y - Z).max() < 1e-5 * np.ptp(Z, axis=1).max()
+    packed = tmp_path / "p.glb"
+    gltfpack(str(glb), str(packed), "meshopt", ["-vp", "16"])
+    assert len(_glb_json(packed)["meshes"][0]["primitives"]) == 2
+    Y = three_positions(str(packed))
+    assert Y.shape[1] >= len(rig.X)  # both primitives' vertices
+    assert match_errors_pct(Z, Y, frame_diagonals(Z)).max() < 0.01
+
+
 # ------------------------------------------------------------------------------------------------
 # real data
 
@@ -258,7 +333,8 @@ def test_khronos_validator_and_reported_errors(exports):
             assert len(r["frame_errors_pct"]) == FRAMES
             assert max(r["frame_errors_pct"]) == r["max_error_pct"]
         # the compressed file is smaller than the plain one, and a residual needs morph targets
-        assert rep["meshopt"]["bytes"] < rep["glb"]["bytes"] / 3 and rep["glb"]["morph_targets"] > 0
+        # (the plain glb stores sparse morph targets already, so the ratio is not larger)
+        assert rep["meshopt"]["bytes"] < rep["glb"]["bytes"] / 2 and rep["glb"]["morph_targets"] > 0
         sys.stderr.write(f"export {name}: " + json.dumps({k: (r["bytes"], round(r["max_error_pct"], 4),
                                                               r["morph_targets"]) for k, r in rep.items()})
                          + "\n")
@@ -382,6 +458,88 @@ def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, se
             assert (err <= allowed).all(), (name, key, err.max(), rep[key]["max_error_pct"])
             sys.stderr.write(f"three.js {name} {key}: max error {err.max():.4f} % "
                              f"(reported {rep[key]['max_error_pct']:.4f} %)\n")
+
+
+@pytest.fixture(scope="module")
+def cesiumman(exports, datasets):
+    """CesiumMan (a skinned, textured glTF) exported to glb, meshopt glb and usdz beside the clips."""
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_prepared, prepare
+
+    out, _ = exports
+    src = datasets / "cesiumman" / "CesiumMan.glb"
+    if not src.is_file():
+        pytest.skip(f"dataset {src} is missing")
+    prep = prepare(src, EncodeSettings(target_error=BOUND))
+    rep = {"glb": export_prepared(prep, out / "cesiumman.glb"),
+           "usdz": export_prepared(prep, out / "cesiumman.usdz")}
+    if NODE and (MODULES / "gltfpack").is_dir():
+        rep["meshopt"] = export_prepared(prep, out / "cesiumman_meshopt.glb", compress="meshopt")
+    return out, prep, rep
+
+
+@needs_npm
+def test_cesiumman_keeps_its_material_and_texture(cesiumman):
+    """The input's material (pbrMetallicRoughness with its base colour texture), sampler and JPEG go
+    into the glb as they were (the image bytes identical), the validator is clean, gltfpack keeps
+    them; the usdz binds a UsdPreviewSurface whose UsdUVTexture reads the packaged JPEG."""
+    import zipfile
+
+    from pxr import Usd, UsdShade
+
+    out, prep, rep = cesiumman
+    sf = prep.surface
+    assert sf is not None and len(sf.materials) == 1 and sf.images[0][0] == "image/jpeg"
+    for key in ("glb", "meshopt", "usdz"):
+        assert rep[key]["bound_reached"] and rep[key]["max_error_pct"] <= BOUND, (key, rep[key])
+    g = _glb_json(out / "cesiumman.glb")
+    (prim,) = g["meshes"][0]["primitives"]
+    mat = g["materials"][prim["material"]]
+    assert mat["name"] == sf.materials[0]["name"]
+    tex = g["textures"][mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+    img = g["images"][tex["source"]]
+    assert img["mimeType"] == "image/jpeg" and g["samplers"][tex["sampler"]] == sf.samplers[0]
+    assert {"NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0"} <= set(prim["attributes"])
+    data = (out / "cesiumman.glb").read_bytes()
+    view = g["bufferViews"][img["bufferView"]]
+    bin0 = 20 + int.from_bytes(data[12:16], "little") + 8
+    assert data[bin0 + view.get("byteOffset", 0):][:view["byteLength"]] == sf.images[0][1]
+    r = _validate(out / "cesiumman.glb")[0]
+    assert r["errors"] == 0 and r["warnings"] == 0, r
+    r = _validate(out / "cesiumman_meshopt.glb")[0]
+    assert r["errors"] == 0 and r["warnings"] <= 2, r
+    gm = _glb_json(out / "cesiumman_meshopt.glb")
+    assert len(gm["images"]) == 1 and gm["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]
+    stage = Usd.Stage.Open(str(out / "cesiumman.usdz"))
+    bound, _ = UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/Root/Mesh")).ComputeBoundMaterial()
+    assert bound and bound.GetPath().name == "material0"
+    shader = UsdShade.Shader(stage.GetPrimAtPath(bound.GetPath().AppendChild("baseColor")))
+    asset = shader.GetInput("file").Get().path
+    with zipfile.ZipFile(out / "cesiumman.usdz") as z:
+        name = asset.lstrip("./")
+        assert z.read(name) == sf.images[0][1]
+
+
+@needs_npm
+@needs_browser
+@pytest.mark.player
+def test_three_plays_cesiumman_with_its_texture(browser, server, cesiumman):
+    """GLTFLoader in Chromium loads CesiumMan's exports with their texture decoded (the page keeps
+    the file's textured material) and three's skinning matches the input within the reported error."""
+    from skingim.export.compress import match_errors_pct
+    from skingim.export.rig import frame_diagonals
+
+    base, _, _ = server
+    _, prep, rep = cesiumman
+    d = frame_diagonals(prep.P)
+    for key, fname in (("glb", "cesiumman.glb"), ("meshopt", "cesiumman_meshopt.glb")):
+        api = _page(browser, f"{base}/three.html?src=/files/{fname}")
+        assert api["state"] == "ready", api
+        info = api["info"]
+        assert info["texture"] and info["texture"]["width"] >= 256 and info["texture"]["height"] >= 256, info
+        Y = _three_positions(browser, list(range(FRAMES)), info["vertices"])
+        err = match_errors_pct(prep.P[:FRAMES], Y, d[:FRAMES])
+        assert (err <= np.asarray(rep[key]["frame_errors_pct"][:FRAMES]) + SLACK).all(), (key, err.max())
 
 
 @pytest.fixture(scope="module")

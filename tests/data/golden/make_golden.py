@@ -6,7 +6,8 @@
 Stream files: the first 12 frames of horse_gallop and the first 30 of elastic_cow (the shared datasets'
 anim.npz), each with the encoder defaults (rest domain "vertices"), with the rest package in the
 geometry image (``rest_domain="gim"``: the files that were the defaults until the vertex-domain
-rest package, unchanged byte for byte) and with connectivity "gim". tests/test_golden.py
+rest package, unchanged byte for byte), with connectivity "gim", and elastic_cow with vertex order
+"traversal". tests/test_golden.py
 re-encodes them and asserts the bytes are identical: a refactoring of the codec must not change
 its output. Rewrite the files only on a deliberate format or encoder change.
 
@@ -34,6 +35,7 @@ CASES = {
     "elastic_cow_30_default": ("elastic_cow", 30, {}),
     "elastic_cow_30_original_gim": ("elastic_cow", 30, {"rest_domain": "gim"}),
     "elastic_cow_30_gim": ("elastic_cow", 30, {"connectivity": "gim"}),
+    "elastic_cow_30_traversal": ("elastic_cow", 30, {"vertex_order": "traversal"}),
 }
 
 

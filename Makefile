@@ -5,7 +5,7 @@ VPY := $(VENV)/bin/python
 SHARED ?= $(abspath ../shared/datasets)
 export SKINGIM_DATASETS ?= $(SHARED)
 
-.PHONY: setup system-deps test test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
+.PHONY: setup system-deps test test-fast test-all lint bench plugin gui-smoke docs reproduce update-metrics clean fuzz
 
 # Debian packages the plugin build needs (the Python dependencies come from PyPI, pinned), then the
 # browser of the player tests, node for the player's pose decoder test (tests/test_poses.py) and the
@@ -45,12 +45,23 @@ system-deps:
 plugin:
 	bash plugins/build.sh $(abspath $(VPY)) both
 
+# Test lanes. `make test` (CI's) is the default suite: everything but the slow tests, on every core
+# (pytest-xdist; a module stays on one worker, tests/conftest.py starts the longest modules first),
+# about 10 min on 2 cores. `make test-fast` is the unit lane (no encodes of real clips, no Chromium,
+# Blender, node or MeshLab: tests marked heavy, player or plugin), under 2 min. `make test-all` adds
+# the slow tests. TEST_JOBS=0 runs in one process (e.g. to read one test's output in order).
+TEST_JOBS ?= auto
+XDIST := $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadscope --no-loadscope-reorder)
+
 test: plugin
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q $(XDIST)
+
+test-fast:
+	$(VPY) -m pytest -q $(XDIST) -m 'not slow and not heavy and not player and not plugin'
 
 # the slow tests too
-test-all:
-	$(VPY) -m pytest -q -m ''
+test-all: plugin
+	$(VPY) -m pytest -q $(XDIST) -m ''
 
 lint:
 	$(VENV)/bin/ruff check filters evaluation tests datasets_scripts

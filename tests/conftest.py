@@ -31,3 +31,33 @@ def rewrite_container(src, dst, replace: dict, manifest: dict | None = None) -> 
             w.begin_segment(sg.first, sg.frames)
             for name in r.segment(sg.index):
                 w.add(name, r.read(name), "stream")
+
+
+# ------------------------------------------------------------------------------------------------
+# test lanes and scheduling (Makefile: test-fast, test, test-all)
+
+# Modules whose tests encode real clips (several per test or per fixture), drive Chromium, Blender,
+# node or MeshLab, or fuzz for a time budget: marker "heavy", which `make test-fast` leaves out. The
+# default suite (`make test`) runs them; `make test-all` runs the slow tests too.
+HEAVY_MODULES = {
+    "test_player", "test_export", "test_plugin", "test_fuzz", "test_gim", "test_safety",
+    "test_metric_regression", "test_encode_cli", "test_readers", "test_memory", "test_golden",
+    "test_basis", "test_decompose", "test_batch", "test_determinism", "test_newcomer", "test_codec",
+    "test_rest_vertices", "test_poses", "test_vertex_fit", "test_surface", "test_segments",
+    "test_trailing_bytes", "test_reliability",
+}
+
+# The longest modules first (seconds of one serial run on 2 cores, ~2x CI's), so that pytest-xdist
+# (`--dist loadscope --no-loadscope-reorder`: a module stays on one worker, its module fixtures are
+# computed once) starts them at once and the short ones fill in around them; the rest keep their order.
+LONGEST_FIRST = ["test_player", "test_fuzz", "test_gim", "test_export", "test_safety",
+                 "test_metric_regression", "test_encode_cli", "test_readers", "test_memory",
+                 "test_golden", "test_basis", "test_decompose", "test_batch"]
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    for item in items:
+        if item.path.stem in HEAVY_MODULES:
+            item.add_marker(pytest.mark.heavy)
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: file order kept

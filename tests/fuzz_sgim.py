@@ -256,10 +256,10 @@ def run(seconds: float, corpus_dir: Path | None = None, log=None) -> dict:
 
     Raises (hypothesis's falsifying example printed) on the first property that fails.
     """
-    tracemalloc.start()
     with tempfile.TemporaryDirectory(prefix="skingim-fuzz-") as tmp:
         tmp = Path(tmp)
-        corpus = build_corpus(corpus_dir or tmp)
+        corpus = build_corpus(corpus_dir or tmp)  # untraced: tracemalloc slows the encodes ~1.5x
+        tracemalloc.start()
         fuzz_bytes, fuzz_hostile = make_tests(corpus, tmp, examples=BATCH)
         counts = {"bytes": 0, "hostile": 0, "seeds": len(corpus)}
         t_end = time.monotonic() + seconds

@@ -333,7 +333,9 @@ def test_broken_surface_member_shows_a_message(browser, cesiumman, tmp_path, mem
 
 
 @needs_browser
-@pytest.mark.parametrize("name", ["horse_original", "horse_original_gim"])
+# the gim case is slow: its shader path is also checked by test_vertex_shader_matches_python_decoder
+@pytest.mark.parametrize("name", ["horse_original",
+                                  pytest.param("horse_original_gim", marks=pytest.mark.slow)])
 def test_frame_rate_and_cpu_time(browser, encoded, name):
     """The page's own measurements on horse_gallop, connectivity original: rest domain vertices (the
     defaults) and gim."""

@@ -182,10 +182,10 @@ def test_gltf_uv_seam_splits_keep_topology(datasets):
     _assert_topology_kept(r)
 
 
-def test_adaptive_chart_scales_lower_the_max_error(horse):
+def test_adaptive_chart_scales_lower_the_max_error(horse, horse_reports):
     V, F = horse
     uniform = gim_report(generate_gim(V, F, width=256, adapt=False), V, F)
-    adapted = gim_report(generate_gim(V, F, width=256), V, F)
+    adapted = horse_reports[256]  # the default build (adaptive chart scales) at width 256
     # measured: max 0.315 -> 0.245 with fewer texels (20,715 -> 18,802)
     assert adapted["hausdorff_max_pct"] < 0.9 * uniform["hausdorff_max_pct"]
     assert adapted["texels_used"] <= uniform["texels_used"]

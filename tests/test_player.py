@@ -342,7 +342,9 @@ def test_frame_rate_and_cpu_time(browser, encoded, name):
     api = _open(browser, encoded[name])
     try:
         assert api["state"] == "ready", api
-        bench = browser.execute_script("return window.skingim.bench(120)")
+        # 36 draws (each of the 12 frames 3 times): the 120 of the page's default took over selenium's
+        # 120 s read timeout in software WebGL on a loaded machine
+        bench = browser.execute_script("return window.skingim.bench(36)")
         stats = browser.execute_script("return window.skingim.stats")
         sys.stderr.write(f"player measurements {name}: " + json.dumps({"bench": bench, "stats": stats})
                          + "\n")

@@ -333,14 +333,18 @@ def test_broken_surface_member_shows_a_message(browser, cesiumman, tmp_path, mem
 
 
 @needs_browser
-@pytest.mark.parametrize("name", ["horse_original", "horse_original_gim"])
+# the gim case is slow: its shader path is also checked by test_vertex_shader_matches_python_decoder
+@pytest.mark.parametrize("name", ["horse_original",
+                                  pytest.param("horse_original_gim", marks=pytest.mark.slow)])
 def test_frame_rate_and_cpu_time(browser, encoded, name):
     """The page's own measurements on horse_gallop, connectivity original: rest domain vertices (the
     defaults) and gim."""
     api = _open(browser, encoded[name])
     try:
         assert api["state"] == "ready", api
-        bench = browser.execute_script("return window.skingim.bench(120)")
+        # 36 draws (each of the 12 frames 3 times): the 120 of the page's default took over selenium's
+        # 120 s read timeout in software WebGL on a loaded machine
+        bench = browser.execute_script("return window.skingim.bench(36)")
         stats = browser.execute_script("return window.skingim.stats")
         sys.stderr.write(f"player measurements {name}: " + json.dumps({"bench": bench, "stats": stats})
                          + "\n")

@@ -139,7 +139,8 @@ class EncodeSettings:
     width: int | None = _opt(
         None, "Geometry image width",
         "geometry image width W in texels (rest domain gim or connectivity gim only); 0: automatic "
-        "from the vertex count (auto_width)",
+        "from the vertex count (auto_width), or with connectivity gim and a target error the "
+        "smallest width that reaches it",
         "int", 32, 1024, off=0)
     bones: int = _opt(48, "Bones", "bones of the skinning decomposition (ignored with a skeleton)",
                       "int", 1, 512, group="skeleton")
@@ -165,7 +166,9 @@ class EncodeSettings:
         "of each frame's bbox diagonal, at least 0.001. It replaces the correction threshold "
         "(max_texel_error) and, with a DT video, also picks the cheapest video quality that keeps "
         "it; without a DT video (the default rest domain vertices) it is the same as setting "
-        "max_texel_error. Left out (0 in the MeshLab filter): the correction threshold alone",
+        "max_texel_error. With connectivity gim and no width it also picks the width, so that the "
+        "output surface and the input stay within it of each other (or says that no width up to "
+        "1024 can). Left out (0 in the MeshLab filter): the correction threshold alone",
         "percent", MIN_TARGET_ERROR, 100, off=0, group="quality", cli_off=False)
     connectivity: str = _opt(
         "original", "Connectivity",

@@ -37,12 +37,14 @@ the charts onto one image, sampling, zippering), one module each:
     zipper.py        seam texels and the constrained triangulation of the seam strips
     repair.py        edge flips and chord splits of a strip triangulation
     build.py         generate_gim: the steps in order (with adaptive chart scales and pinning)
+    bound.py         the width that reaches an error bound (resampling distance, width search)
     image.py         GeometryImage: texels, rebuilt mesh, main file
     quantization.py  16-bit positions in a box
     files.py         PNG and packed-integer encodings
     report.py        gim_report: topology and Hausdorff error against the source
 """
 
+from skingim.gim.bound import width_for_bound
 from skingim.gim.build import MAX_WIDTH, MIN_WIDTH, generate_gim
 from skingim.gim.charts import l2_stretch
 from skingim.gim.files import decode_png, encode_png
@@ -53,4 +55,4 @@ from skingim.gim.sample import BOUNDARY_MARGIN, sample_vertex_attribute, vertex_
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "QMAX", "MIN_WIDTH", "MAX_WIDTH", "BOUNDARY_MARGIN", "GeometryImage",
            "generate_gim", "quantize", "dequantize", "sample_vertex_attribute", "vertex_normals",
-           "l2_stretch", "flipped_quads", "gim_report", "encode_png", "decode_png"]
+           "l2_stretch", "flipped_quads", "gim_report", "encode_png", "decode_png", "width_for_bound"]

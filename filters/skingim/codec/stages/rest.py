@@ -48,7 +48,7 @@ from skingim.codec.vertex_weights import (
     quantize_vertex_weights,
 )
 from skingim.errors import SkingimError
-from skingim.gim import QMAX, dequantize, generate_gim, quantize
+from skingim.gim import MAX_WIDTH, QMAX, dequantize, generate_gim, quantize
 from skingim.io.frames import frame_bounds
 from skingim.skinning.maps import decode_ism, decode_wsm, encode_skinning_maps
 from skingim.skinning.sparse import prune_weights
@@ -276,16 +276,35 @@ def rest_stage(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, 
     return rest
 
 
+def _bound_width(V, F, box: Box, sample, s: EncodeSettings, report):
+    """Connectivity "gim" with a target error and no width: the smallest width whose resampling
+    leaves the corrections room to reach the bound (`skingim.gim.bound.width_for_bound`, measured on
+    the rest pose and every other sampled frame); the correction threshold `box.tau`, which the stream stage
+    reads, is lowered by what the resampling takes. (width, `_rest_gim` tuple at that width)."""
+    from skingim.gim.bound import BOUND_MARGIN, width_for_bound
+
+    unit = box.tau / float(s.target_error)  # 1 % of the smallest frame diagonal
+    width, r, rest = width_for_bound(
+        lambda w: _rest_gim(V, F, w, box, sample, s.gim_position_bits()), F, [V, *sample[::2]], box.tau,
+        auto_width(len(V), "gim"), max_width=MAX_WIDTH, unit=unit,
+        report=lambda w, r: report(1, 4, f"geometry image: width {w}, resampling {r / unit:.3g} %"))
+    box.tau = box.tau - BOUND_MARGIN * r
+    return width, rest
+
+
 def _gim_rest(anim: Animation, s: EncodeSettings, box: Box, sk: SkeletonStage, report) -> RestStage:
     """Rest domain "gim": geometry image, skinning maps, centers texture, vertex map."""
     F = np.asarray(anim.F, dtype=np.int64)
     V = np.asarray(anim.rest_pose, dtype=np.float64)
     n = anim.n_vertices
     report(1, 4, "geometry image")
-    width = s.width or auto_width(n, s.connectivity)
     k = anim.n_frames
     sample = anim.P[np.unique(np.linspace(0, k - 1, min(ERROR_FRAMES, k)).astype(int))]
-    rest = _rest_gim(V, F, width, box, sample, s.gim_position_bits())
+    if s.connectivity == "gim" and s.target_error is not None and not s.width:
+        width, rest = _bound_width(V, F, box, sample, s, report)
+    else:
+        width = s.width or auto_width(n, s.connectivity)
+        rest = _rest_gim(V, F, width, box, sample, s.gim_position_bits())
     members = {}
     Mv = original = None
     if s.connectivity == "original":

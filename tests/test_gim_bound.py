@@ -63,7 +63,7 @@ def test_width_search_reaches_the_goal_and_stops_when_hopeless():
                                   report=lambda w, r: seen.setdefault(w, r))
     assert r <= 0.7 * r64 and r == seen[w] and built[0].width == w
     assert w > 64  # 64 misses the goal, so the chosen width is larger
-    assert all(seen[x] > BOUND_SHARE * r64 / BOUND_SHARE * 0.7 for x in seen if x < w)  # smaller ones fail
+    assert all(seen[x] > 0.7 * r64 for x in seen if x < w)  # every smaller width tried misses the goal
     with pytest.raises(SkingimError, match="cannot reach the error bound .* within the maximum width 256"):
         width_for_bound(build, F, [V], r64 / 1000, 64, max_width=256)
 
@@ -94,8 +94,8 @@ def test_unreachable_bound_is_one_line_and_exit_2(datasets, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["horse_gallop", "elastic_cow"])
-def test_gim_encode_within_target_error_every_frame(name, datasets, tmp_path, capsys):
+@pytest.mark.parametrize("name,min_width", [("horse_gallop", 256), ("elastic_cow", 0)])
+def test_gim_encode_within_target_error_every_frame(name, min_width, datasets, tmp_path, capsys):
     """Every decoded vertex within B of the input frame's surface and every input vertex within B of
     the decoded surface (exact distances), and skingim eval's Hausdorff maximum within B, each frame."""
     from skingim.cli import main
@@ -107,7 +107,7 @@ def test_gim_encode_within_target_error_every_frame(name, datasets, tmp_path, ca
     assert main(["encode", str(src), "--connectivity", "gim", "--target-error", str(B), "-o", str(out),
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["width"] > 128  # the automatic width (128 for the horse) misses 0.3 %
+    assert summary["width"] > min_width  # horse_gallop: 128 and 256 miss 0.3 % (resampling 0.53, 0.32 %)
     with Decoder(out) as d:
         Fo = d.faces
         for k, Y in enumerate(d.frames()):

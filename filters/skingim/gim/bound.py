@@ -164,11 +164,15 @@ def width_for_bound(build, F: np.ndarray, frames, bound: float, start: int, *, m
         return tried[w][0] <= goal
 
     def hopeless(w: int) -> bool:
-        # r falls about as 1 / W^2: when even four times that rate misses the goal at max_width, or
-        # when doubling the width no longer lowered r by a tenth, the widths above w are not built
+        # r falls about as 1 / W^2. The widths above w are not built when even four times that rate
+        # misses the goal at max_width, or when the last doubling's rate, kept up to max_width,
+        # misses it by half again (it lowered r by less than a tenth: no width will do)
         half = snap(w / 2)
-        stalled = half < w and half in tried and tried[w][0] > 0.9 * tried[half][0]
-        return stalled or tried[w][0] * (w / max_width) ** 2 > 4 * goal
+        if half < w and half in tried and tried[half][0] > 0:
+            rate = tried[w][0] / tried[half][0]
+            if rate > 0.9 or tried[w][0] * rate ** np.log2(max_width / w) > 1.5 * goal:
+                return True
+        return tried[w][0] * (w / max_width) ** 2 > 4 * goal
 
     def snap(w: float) -> int:
         return int(min(max_width, max(min_width, WIDTH_STEP * round(w / WIDTH_STEP))))

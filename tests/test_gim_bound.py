@@ -94,7 +94,7 @@ def test_unreachable_bound_is_one_line_and_exit_2(datasets, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,min_width", [("horse_gallop", 256), ("elastic_cow", 0)])
+@pytest.mark.parametrize("name,min_width", [("horse_gallop", 256), ("chicken_crossing", 0)])
 def test_gim_encode_within_target_error_every_frame(name, min_width, datasets, tmp_path, capsys):
     """Every decoded vertex within B of the input frame's surface and every input vertex within B of
     the decoded surface (exact distances), and skingim eval's Hausdorff maximum within B, each frame."""

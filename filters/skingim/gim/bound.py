@@ -164,15 +164,12 @@ def width_for_bound(build, F: np.ndarray, frames, bound: float, start: int, *, m
         return tried[w][0] <= goal
 
     def hopeless(w: int) -> bool:
-        # r falls about as 1 / W^2. The widths above w are not built when even four times that rate
-        # misses the goal at max_width, or when the last doubling's rate, kept up to max_width,
-        # misses it by half again (it lowered r by less than a tenth: no width will do)
-        half = snap(w / 2)
-        if half < w and half in tried and tried[half][0] > 0:
-            rate = tried[w][0] / tried[half][0]
-            if rate > 0.9 or tried[w][0] * rate ** np.log2(max_width / w) > 1.5 * goal:
-                return True
-        return tried[w][0] * (w / max_width) ** 2 > 4 * goal
+        # r falls about as 1 / W^2 (elastic_cow: 0.83, 0.66, 0.30, 0.19 % at W = 80, 160, 320, 640). The
+        # widths above w are not built when even four times that rate misses the goal at max_width, or
+        # when each of the last two doublings lowered r by less than a tenth (it has stopped falling)
+        r = [tried.get(snap(w / f), (None,))[0] for f in (1, 2, 4)]
+        stalled = snap(w / 4) < snap(w / 2) < w and None not in r and r[0] > 0.9 * r[1] and r[1] > 0.9 * r[2]
+        return stalled or tried[w][0] * (w / max_width) ** 2 > 4 * goal
 
     def snap(w: float) -> int:
         return int(min(max_width, max(min_width, WIDTH_STEP * round(w / WIDTH_STEP))))

@@ -2,8 +2,9 @@
 
 The mesh rebuilt from a geometry image is a resampling of the source: even with every texel exactly
 on the source surface (the *ideal* mesh, texels at their correspondence in each frame) its surface
-cuts the source's tips and creases. That resampling distance r falls with the width W (about as
-1 / W^2, Sander et al. 2002); the closed-loop corrections then keep every texel within tau of its
+cuts the source's tips and creases. That resampling distance r falls with the width W (as
+1 / W^2 on smooth surfaces, Sander et al. 2002; measured closer to 1 / W, the worst points being
+tips and creases); the closed-loop corrections then keep every texel within tau of its
 correspondence, so every point of the decoded surface is within tau + r of the source and every
 source point within r + tau of the decoded surface. `width_for_bound` searches the smallest width
 whose r stays within a share of the bound B (doubling, then bisection over multiples of 16) and gives
@@ -164,9 +165,9 @@ def width_for_bound(build, F: np.ndarray, frames, bound: float, start: int, *, m
         return tried[w][0] <= goal
 
     def hopeless(w: int) -> bool:
-        # r falls about as 1 / W^2 (elastic_cow: 0.83, 0.66, 0.30, 0.19 % at W = 80, 160, 320, 640). The
-        # widths above w are not built when even four times that rate misses the goal at max_width, or
-        # when each of the last two doublings lowered r by less than a tenth (it has stopped falling)
+        # r falls at most as 1 / W^2 (measured closer to 1 / W; elastic_cow: 0.83, 0.66, 0.30, 0.19 % at
+        # W = 80, 160, 320, 640). The widths above w are not built when even four times that fall misses
+        # the goal at max_width, or when each of the last two doublings lowered r by less than a tenth
         r = [tried.get(snap(w / f), (None,))[0] for f in (1, 2, 4)]
         stalled = snap(w / 4) < snap(w / 2) < w and None not in r and r[0] > 0.9 * r[1] and r[1] > 0.9 * r[2]
         return stalled or tried[w][0] * (w / max_width) ** 2 > 4 * goal

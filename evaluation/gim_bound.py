@@ -11,6 +11,10 @@ Usage::
 
     python evaluation/gim_bound.py -o results/gim_bound.jsonl horse_gallop:48 elastic_cow:48 \
         --bounds 0.3 0.1 0.03
+    python evaluation/gim_bound.py -o r.jsonl elastic_cow:12 --probe 80 160 320 640
+
+`--probe` only measures the resampling distance r at the given widths (the geometry image as the
+encoder builds it, r over the rest pose and every other one of 8 sampled frames, as the search does).
 """
 
 from __future__ import annotations
@@ -62,15 +66,44 @@ def measure(name: str, frames: int, bound: float, work: Path) -> dict:
     return row
 
 
+def probe(name: str, frames: int, widths: list[int]) -> list[dict]:
+    import numpy as np
+    from skingim.datasets import datasets_dir
+    from skingim.gim import generate_gim
+    from skingim.gim.bound import resampling_distance
+    from skingim.io import load_animation
+
+    anim = load_animation(datasets_dir() / name / "anim.npz")
+    P = np.asarray(anim.P[:frames], dtype=np.float64)
+    F = np.asarray(anim.F, dtype=np.int64)
+    V = np.asarray(anim.rest_pose, dtype=np.float64)
+    lo, hi = P.reshape(-1, 3).min(axis=0), P.reshape(-1, 3).max(axis=0)
+    unit = min(float(np.linalg.norm(X.max(axis=0) - X.min(axis=0))) for X in P) / 100
+    sample = P[np.unique(np.linspace(0, len(P) - 1, min(8, len(P))).astype(int))]
+    rows = []
+    for w in widths:
+        gi = generate_gim(V, F, w, bbox=(lo, hi - lo), adapt=False, error_frames=sample)
+        r = resampling_distance(gi, F, [V, *sample[::2]])
+        rows.append({"data": name, "frames": len(P), "width": w, "height": gi.height, "r_pct": r / unit})
+    return rows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("cases", nargs="+", help="dataset:frames")
     p.add_argument("--bounds", type=float, nargs="+", default=[0.3, 0.1, 0.03])
+    p.add_argument("--probe", type=int, nargs="+", default=None, help="only r at these widths")
     p.add_argument("-o", "--output", required=True, help="JSON-lines file (appended)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="skingim-gim-bound-") as tmp:
         for case in args.cases:
             name, _, frames = case.partition(":")
+            if args.probe:
+                for row in probe(name, int(frames or 0) or 10**9, args.probe):
+                    print(json.dumps(row), file=sys.stderr)
+                    with open(args.output, "a") as f:
+                        f.write(json.dumps(row) + "\n")
+                continue
             for bound in args.bounds:
                 row = measure(name, int(frames or 0) or 10**9, bound, Path(tmp))
                 print(json.dumps(row), file=sys.stderr)

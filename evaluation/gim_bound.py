@@ -58,7 +58,8 @@ def measure(name: str, frames: int, bound: float, work: Path) -> dict:
             X = np.asarray(anim.P[k], dtype=np.float64)
             Y = np.asarray(Y, dtype=np.float64)
             diag = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
-            e = max(point_mesh_distance(Y, X, anim.F).max(), point_mesh_distance(X, Y, d.faces).max())
+            e = max(point_mesh_distance(Y, X, anim.F, exact=True).max(),
+                    point_mesh_distance(X, Y, d.faces, exact=True).max())
             worst = max(worst, float(e) / diag * 100)
     ev = evaluate(anim, out)
     row.update(exact_max_pct=worst, hausdorff_max_pct=ev["hausdorff_max_pct"],

@@ -34,9 +34,23 @@ def test_point_triangle_distances_closed_form():
                   [0.5, -0.5, 0.5]])  # below edge ab, off the plane
     want = [1.0, 1.0, np.sqrt(2), np.sqrt(0.02), np.sqrt(0.5)]
     np.testing.assert_allclose(point_mesh_distance(P, T, F), want, rtol=1e-12)
+    np.testing.assert_allclose(point_mesh_distance(P, T, F, exact=True), want, rtol=1e-12)
     # a degenerate (zero-area) triangle is a segment
     Td = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
     np.testing.assert_allclose(point_mesh_distance(np.array([[1.0, 1.0, 0.0], [3.0, 0, 0]]), Td, F), [1, 1])
+
+
+def test_exact_distance_against_brute_force():
+    rng = np.random.default_rng(1)
+    V, F = _grid(15, bump=0.4)
+    V[:, 0] **= 3  # long thin triangles near x = 1, whose centroids are far from their points
+    P = V[F[rng.integers(0, len(F), 300)]].mean(axis=1) + rng.normal(0, 0.02, (300, 3))
+    from skingim.gim.bound import _triangle_distance
+
+    brute = np.min([_triangle_distance(P, np.repeat(V[F[[t]]], len(P), 0)) for t in range(len(F))], axis=0)
+    fast = point_mesh_distance(P, V, F)
+    assert np.all(fast >= brute - 1e-12)  # never below the truth
+    np.testing.assert_allclose(point_mesh_distance(P, V, F, exact=True), brute, rtol=1e-12, atol=1e-15)
 
 
 def test_a_plane_is_resampled_exactly_and_a_bump_is_not():
@@ -113,8 +127,8 @@ def test_gim_encode_within_target_error_every_frame(name, min_width, datasets, t
         for k, Y in enumerate(d.frames()):
             X = P[k]
             diag = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
-            out_to_in = point_mesh_distance(np.asarray(Y, float), X, F).max() / diag * 100
-            in_to_out = point_mesh_distance(X, np.asarray(Y, float), Fo).max() / diag * 100
+            out_to_in = point_mesh_distance(np.asarray(Y, float), X, F, exact=True).max() / diag * 100
+            in_to_out = point_mesh_distance(X, np.asarray(Y, float), Fo, exact=True).max() / diag * 100
             assert out_to_in <= B and in_to_out <= B, (k, out_to_in, in_to_out)
     assert main(["eval", str(src), str(out), "--json", "--no-progress"]) == 0
     ev = json.loads(capsys.readouterr().out)

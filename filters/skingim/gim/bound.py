@@ -39,13 +39,15 @@ def surface_points(V: np.ndarray, F: np.ndarray, vertices: bool = True) -> np.nd
 
 
 def point_mesh_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray, k: int = CANDIDATES,
-                        extra: np.ndarray | None = None) -> np.ndarray:
+                        extra: np.ndarray | None = None, exact: bool = False) -> np.ndarray:
     """(p,) distance from every point of P (p,3) to the triangles F (m,3) over V.
 
     Each point is tested (closest point on a triangle, Ericson 2005, 5.1.5) against its k triangles
     with the nearest centroids, every triangle incident to its nearest vertex and the triangles
     `extra` (p,c) names for it (e.g. the source faces a texel lies on), so the result is at least
-    the true distance and equal to it when the closest triangle is among those.
+    the true distance and equal to it when the closest triangle is among those. With `exact`, every
+    triangle whose centroid lies within that distance plus the largest centroid-to-corner radius is
+    tested too, which makes it the true distance (slower; for checks, not for the width search).
     """
     from scipy.spatial import cKDTree
 
@@ -68,6 +70,26 @@ def point_mesh_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray, k: int = CA
         best[has] = np.minimum(best[has], _triangle_distance(P[has], T[faces]))
     for j in range(0 if extra is None else extra.shape[1]):
         best = np.minimum(best, _triangle_distance(P, T[extra[:, j]]))
+    if exact:
+        best = _refine(P, T, best)
+    return best
+
+
+def _refine(P: np.ndarray, T: np.ndarray, best: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """`best` lowered to the true distance: every triangle whose centroid is within best + radius."""
+    from scipy.spatial import cKDTree
+
+    C = T.mean(axis=1)
+    radius = float(np.linalg.norm(T - C[:, None], axis=2).max(initial=0.0))
+    tree = cKDTree(C)
+    best = best.copy()
+    for a in range(0, len(P), chunk):
+        idx = tree.query_ball_point(P[a:a + chunk], best[a:a + chunk] + radius * (1 + 1e-9))
+        rows = np.repeat(np.arange(a, a + len(idx)), [len(x) for x in idx])
+        if len(rows) == 0:
+            continue
+        tris = np.concatenate([np.asarray(x, dtype=np.int64) for x in idx])
+        np.minimum.at(best, rows, _triangle_distance(P[rows], T[tris]))
     return best
 
 

@@ -194,10 +194,6 @@ MAX_FUNCTION_LINES = 80  # def line to last line, docstring included
 # Functions over the budget, by "module:qualname", each with why it is still long. The test fails on a
 # new function over the budget and on an entry that is no longer over it (so the list only shrinks).
 LONG_FUNCTIONS = {
-    # gim.py is being split into the package skingim/gim/ of named steps (issue #25): these move there
-    "skingim.gim:_build": "the geometry image in one pass: charts, parametrization, packing, sampling, seam",
-    "skingim.gim:_triangulate_strips": "the seam strip triangulation between the charts' boundaries",
-    "skingim.gim:_repair_strip": "the seam strip's repair of flipped and missing triangles",
     # readers and writers of external formats: one walk over the file's structure each
     "skingim.io.gltf:_meshes": "glTF: nodes, primitives, skins and morph targets of one document",
     "skingim.io.usd:_read": "USD: the stage's meshes, skeleton and time samples in one traversal",
@@ -235,7 +231,7 @@ def test_the_length_budget_sees_methods_and_nested_functions():
     lengths = _function_lengths()
     assert lengths["skingim.codec.decoder:Decoder.__init__"] > 10
     assert lengths["skingim.codec.encoder:one_thread.wrapper"] == 3
-    assert lengths["skingim.gim:_build"] > MAX_FUNCTION_LINES  # a real long one is seen
+    assert lengths["skingim.io.gltf:_meshes"] > MAX_FUNCTION_LINES  # a real long one is seen
 
 
 def test_no_function_is_over_the_length_budget():

@@ -30,21 +30,36 @@ def cow12():
 
 @pytest.fixture(scope="module")
 def encoded(cow12, tmp_path_factory):
+    """Both orders with one skeleton given in the input's numbering (as make reproduce passes its
+    cached decomposition): its weights must follow the renumbering."""
+    from skingim.decompose import DecomposeParams, decompose
+
+    skel = decompose(cow12.P, cow12.F, DecomposeParams(bones=16, iterations=4)).to_skeleton()
     tmp = tmp_path_factory.mktemp("order")
     out = {}
     for order in ("input", "traversal"):
         path = tmp / f"{order}.sgim"
-        out[order] = (path, encode_animation(cow12, path, vertex_order=order))
+        out[order] = (path, encode_animation(cow12, path, vertex_order=order, skeleton=skel, skinning="lbs"))
     return out
 
 
 def test_traversal_drops_the_vertex_numbers_and_nothing_else(encoded):
-    sizes = {k: ContainerReader(p).sizes() for k, (p, _) in encoded.items()}
+    sizes = {}
+    for k, (p, _) in encoded.items():
+        with ContainerReader(p) as r:
+            for sg in r.segments:  # segment members are listed once their segment is read
+                r.segment(sg.index)
+            sizes[k] = r.sizes()
     # the input's numbers cost about 6 bits a vertex (2904 vertices: > 1.5 kB); in traversal order the
     # index stream is 0, 1, 2, ... and the mesh member loses nearly all of them
     saved = sizes["input"]["mesh"] - sizes["traversal"]["mesh"]
     assert saved > 1500
-    assert sizes["traversal"]["weights"] == sizes["input"]["weights"]  # already in traversal order
+    # the same skeleton, weights and poses: only the numbering differs (weights were already coded
+    # in traversal order; the stream moves by a few percent with the float rounding of the pose fits,
+    # where weights in the wrong numbering made it several times larger)
+    assert sizes["traversal"]["weights"] == sizes["input"]["weights"]
+    stream = {k: sum(v for m, v in s.items() if m.startswith("s")) for k, s in sizes.items()}
+    assert stream["input"] > 1000 and abs(stream["traversal"] - stream["input"]) <= 0.05 * stream["input"]
     assert encoded["traversal"][1]["bytes_total"] < encoded["input"][1]["bytes_total"] - 1500
     with Decoder(encoded["traversal"][0]) as d:
         assert d.manifest["original"]["vertex_order"] == "traversal"

@@ -36,7 +36,7 @@ from skingim.codec.stages.basis import train_basis
 from skingim.codec.stages.rest import GimRest, RestStage, VertexRest, quantization_box, rest_stage
 from skingim.codec.stages.skeleton import SkeletonStage, skeleton_stage
 from skingim.codec.stages.stream import COMMON_POSE_KEYS, StreamStage, segment_bounds, stream_stage
-from skingim.codec.vertex_order import renumber, traversal_order
+from skingim.codec.vertex_order import renumber_stage, traversal_order
 from skingim.container import ContainerReader, ContainerWriter
 from skingim.errors import SkingimError
 from skingim.io.frames import frame_blocks
@@ -90,9 +90,6 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     report = progress or null_progress
     _check_output(Path(out_path))
     check_animation(anim)  # the checks of every entry point; messages name anim.source
-    order = _output_order(anim, s)
-    if order is not None:
-        anim = renumber(anim, order)
     return _pipeline(anim, Path(out_path), s, report, decompose_params, lambda per: frame_blocks(anim.P, per),
                      _fps(anim), anim.n_frames)
 
@@ -107,6 +104,9 @@ def _pipeline(anim: Animation, out_path: Path, s: EncodeSettings, report, decomp
     t0 = time.perf_counter()
     box = quantization_box(anim, s)
     sk = skeleton_stage(anim, s, report, decompose_params, open_ended=open_ended)
+    order = _output_order(anim, s)
+    if order is not None:  # vertex order "traversal": renumbered once the skeleton is in
+        anim, sk, blocks = renumber_stage(anim, sk, blocks, order)
     rest = rest_stage(anim, s, box, sk, report)
     per = s.segment_frames(fps, 1 << 62 if k_total is None else k_total)
     # the basis from the frames in `anim` (open-ended: the first frames, their bytes not scaled)
@@ -182,11 +182,6 @@ def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = Non
     del head_list
     head.fps, head.name = float(fps), name or "stream"
     require_surface(head.rest_pose, head.F, "encode_stream")
-    order = _output_order(head, s)
-    if order is not None:
-        head = renumber(head, order)
-        it = (np.asarray(V, dtype=np.float64)[order] for V in it)
-
     def blocks(per: int):  # the first frames, then the iterable's
         return _stream_blocks(head.P, it, per, head.n_vertices)
 

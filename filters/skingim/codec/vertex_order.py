@@ -23,7 +23,8 @@ from skingim.animation import Animation
 from skingim.codec.rest_mesh import encode_rest_mesh
 from skingim.io.frames import FrameSource
 
-__all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "source_order", "in_output_order"]
+__all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "renumber_stage", "source_order",
+           "in_output_order"]
 
 VERTEX_ORDERS = ("input", "traversal")
 ORDER_BITS = 12  # the positions' bits of the Draco encode that gives the order (the order does not
@@ -67,15 +68,32 @@ def renumber(anim: Animation, order: np.ndarray) -> Animation:
     pos = np.empty(len(order), dtype=np.int64)
     pos[order] = np.arange(len(order))
     P = _RenumberedFrames(anim.P, order) if isinstance(anim.P, FrameSource) else np.asarray(anim.P)[:, order]
-    sk = anim.skeleton
-    if sk is not None:
-        sk = dataclasses.replace(sk, W=np.asarray(sk.W)[order], bind=_take(sk.bind, order))
+    sk = None if anim.skeleton is None else _renumber_skeleton(anim.skeleton, order)
     sf = anim.surface
     if sf is not None:
         sf = dataclasses.replace(sf, uv=[np.asarray(u)[order] for u in sf.uv],
                                  normals=_take(sf.normals, order), colors=_take(sf.colors, order))
     return dataclasses.replace(anim, P=P, F=pos[np.asarray(anim.F, dtype=np.int64)], skeleton=sk,
                                rest=_take(anim.rest, order), surface=sf)
+
+
+def _renumber_skeleton(sk, order):
+    return dataclasses.replace(sk, W=np.asarray(sk.W)[order], bind=_take(sk.bind, order))
+
+
+def renumber_stage(anim: Animation, sk, blocks, order: np.ndarray):
+    """The encoder's inputs after its skeleton stage, renumbered: (animation, skeleton stage with its
+    weights and pose fit in the new numbering, blocks(per) of renumbered segment frames). The
+    skeleton is fitted or read in the input's numbering first, so that a skeleton given with the
+    input's vertex order (a file, an in-memory one) stays right and the file differs from the
+    input-order one only in the numbering."""
+    from skingim.codec.stages.skeleton import PoseFit
+
+    fit = sk.fit
+    if fit is not None:
+        fit = PoseFit(fit.V[order], fit.W[order], fit.sub, fit.R, fit.T)
+    sk = dataclasses.replace(sk, skel=_renumber_skeleton(sk.skel, order), fit=fit)
+    return renumber(anim, order), sk, lambda per: ((f, np.asarray(B)[:, order]) for f, B in blocks(per))
 
 
 def source_order(anim: Animation, manifest: dict) -> np.ndarray | None:

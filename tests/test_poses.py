@@ -1,6 +1,6 @@
 """Member ``poses`` (`skingim.codec.poses`): the rotvec coding is lossless on its integers, its error
 bound holds on real skeleton poses, its bone references are checked, and the player's decoder
-(player/src/poses.js, run in node) gives the same poses."""
+(player/src/codec/poses.js, run in node) gives the same poses."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from skingim.errors import FormatError
 from skingim.skinning.quaternion import quat_from_matrix, quat_to_matrix
 from skingim.skinning.skeleton_io import load_libigl_skeleton
 
-PLAYER = Path(__file__).resolve().parents[1] / "player" / "src" / "poses.js"
+PLAYER = Path(__file__).resolve().parents[1] / "player" / "src" / "codec" / "poses.js"
 NODE_SCRIPT = """import { readFileSync } from 'fs';
 import { decodePoses } from POSES_JS;
 const cases = JSON.parse(readFileSync(CASES, 'utf8'));
@@ -164,7 +164,7 @@ def test_malformed_references_and_headers_are_refused():
 
 
 def test_player_decoder_matches_python(cow_poses, tmp_path):
-    """player/src/poses.js in node, on zlib copies of real rotvec and quat16 streams: the same
+    """player/src/codec/poses.js in node, on zlib copies of real rotvec and quat16 streams: the same
     rotations, translations and quaternions to float32 rounding."""
     node = shutil.which("node")
     if node is None:

@@ -118,8 +118,8 @@ console.log(JSON.stringify(out));
 def test_player_decoders_refuse_a_tail(seeds, tmp_path):
     """player/src in node: every lzma member of the seeds with a tail is refused before the xz
     library runs (the player's xz library would expand concatenated streams), the whole members
-    pass that check (node has no DOM to load the library: 'document is not defined'); a zlib pose
-    stream with a tail is refused, without one it decodes."""
+    decode (player/src/vendor.js loads the vendored library in node too); a zlib pose stream with a
+    tail is refused, without one it decodes."""
     node = shutil.which("node")
     if node is None:
         pytest.skip("node not found")
@@ -153,7 +153,7 @@ def test_player_decoders_refuse_a_tail(seeds, tmp_path):
     script = tmp_path / "run.mjs"
     player = REPO_ROOT / "player" / "src"
     script.write_text(NODE_SCRIPT.replace("BYTES_JS", json.dumps((player / "bytes.js").as_uri()))
-                      .replace("POSES_JS", json.dumps((player / "poses.js").as_uri()))
+                      .replace("POSES_JS", json.dumps((player / "codec" / "poses.js").as_uri()))
                       .replace("CASES", json.dumps(str(tmp_path / "cases.json"))))
     run = subprocess.run([node, str(script)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
@@ -163,6 +163,6 @@ def test_player_decoders_refuse_a_tail(seeds, tmp_path):
         if e == "refused":
             assert g.startswith("FormatError") and "corrupt" in g, g
         elif e == "whole":
-            assert "document is not defined" in g, g  # past the framing check, at the library's load
+            assert g == "accepted", g  # past the framing check, decoded by the vendored library
         else:
             assert g == "accepted", g

@@ -1,6 +1,6 @@
 // Byte-level helpers shared by the member decoders: CRC-32, xz (the container's lzma members are
 // Python `lzma.compress` output, i.e. .xz streams) and the zigzag / byte-plane integer layouts of
-// skingim.decoder (_unzigzag, _from_byte_planes).
+// skingim/codec/packing.py (unzigzag, from_byte_planes).
 
 import { FormatError } from './errors.js';
 import { loadScript } from './vendor.js';
@@ -73,9 +73,7 @@ export async function unxz(data, what) {
       : `${what} is corrupt: ${data.length - size} bytes besides its xz stream (concatenated streams are refused)`);
   }
   if (!xzModule) {
-    await loadScript('vendor/xz-decompress.min.js');
-    xzModule = globalThis['xz-decompress'];
-    if (!xzModule) throw new Error('vendor/xz-decompress.min.js did not load');
+    xzModule = await loadScript('vendor/xz-decompress.min.js', 'xz-decompress');
   }
   const t0 = performance.now();
   try {
@@ -91,14 +89,14 @@ export async function unxz(data, what) {
   }
 }
 
-/** zigzag-coded unsigned 32-bit value -> signed integer (skingim.decoder._unzigzag). */
+/** zigzag-coded unsigned 32-bit value -> signed integer (skingim.codec.packing.unzigzag). */
 export function unzigzag(z) {
   return z & 1 ? -((z + 1) / 2) : z / 2;
 }
 
 /**
  * Four byte planes (most significant first) of c channels x p elements -> c Float64Arrays of p
- * signed values (zigzag undone): skingim.decoder._from_byte_planes followed by _unzigzag.
+ * signed values (zigzag undone): skingim.codec.packing's byte planes followed by unzigzag.
  */
 export function fromBytePlanesZigzag(raw, c, p, offset = 0) {
   const n = c * p;

@@ -5,9 +5,9 @@
 //   scene.add(sgim.mesh);                       // a THREE.Mesh (BufferGeometry, indexed)
 //   renderer.setAnimationLoop((ms) => sgim.update(ms / 1000));  // or: await sgim.setFrame(k)
 //
-// It reuses the player's decoders (player/src: container parsing with digests, Draco rest mesh,
-// vertex weights, poses, residual basis, corrections) and computes each frame on the CPU in float64,
-// as skingim/codec/decoder.py does for rest domain "vertices" (the encoder's default):
+// It reuses the player's decoder (player/src/codec/decoder.js: container parsing with digests, the
+// rest stage, each segment's data) and its CPU frame loop in float64, as skingim/codec/decoder.py
+// does for rest domain "vertices" (the encoder's default):
 //
 //   v_ki = sum_s w_is (R_kb x_i + T_kb) [+ sum_j c_kj w_j B_j,i] [+ c_ki corrections]
 //
@@ -18,12 +18,9 @@
 
 import * as THREE from 'three';
 
-import { basisInfo, decodeBasis, decodeCoefs } from '../basis.js';
 import { ContainerStream } from '../container.js';
-import { decodeFixes, FORMAT, FORMAT_VERSION, get } from '../decoder.js';
+import { Decoder } from '../codec/decoder.js';
 import { FormatError, UnsupportedError } from '../errors.js';
-import { decodePoses } from '../poses.js';
-import { readVertexRestPackage } from '../vertices.js';
 
 export { FormatError, UnsupportedError };
 
@@ -74,29 +71,23 @@ export class SgimAnimation {
   }
 
   async init() {
-    const m = this.manifest, name = this.name;
-    if (m.format !== FORMAT) throw new FormatError(`${name}: not a skingim animation stream (format ${m.format})`);
-    if (m.format_version !== FORMAT_VERSION) throw new FormatError(`${name}: unsupported stream version ${m.format_version}`);
-    if ((m.rest_domain ?? 'gim') !== 'vertices') {
-      throw new UnsupportedError(`${name}: rest domain ${m.rest_domain ?? 'gim'} (geometry image, DT video): play it with the player page; SgimLoader reads rest domain vertices`);
+    const name = this.name;
+    const dec = this.decoder = new Decoder(name, this.manifest, this.restMembers);
+    const h = dec.header;
+    if (h.restDomain !== 'vertices') {
+      throw new UnsupportedError(`${name}: rest domain ${h.restDomain} (geometry image, DT video): play it with the player page; SgimLoader reads rest domain vertices`);
     }
-    this.method = get(m, 'skinning', 'method');
+    this.method = h.method;
     if (this.method !== 'lbs') throw new UnsupportedError(`${name}: ${this.method} skinning is for the player page; SgimLoader skins with lbs (the encoder's default)`);
-    this.k = +get(m, 'video', 'frames');
-    this.fps = +(m.video.fps || 30);
-    this.segFrames = +get(m, 'segments', 'frames');
+    this.k = h.frames;
+    this.fps = h.fps;
+    this.segFrames = h.segFrames;
     this.available = this.rawSegments.length ? this.rawSegments[this.rawSegments.length - 1].header.stop : 0;
     if (this.available === 0) throw new FormatError(`${name}: no whole segment in the file`);
-    const rest = this.rest = await readVertexRestPackage(this.restMembers, m);
+    await dec.open();
+    const rest = this.rest = dec.rest;
     this.n = rest.n;
-    this.bones = +get(m, 'skeleton', 'bones');
-    this.basis = null;
-    if (m.stream.basis != null) {
-      this.basis = basisInfo(m.stream.basis);
-      const d = this.restMembers.get('basis');
-      if (!d) throw new FormatError(`${name}: member basis is missing`);
-      this.basis.fields = await decodeBasis(d, rest.order, this.basis);
-    }
+    this.bones = h.bones;
     this.positions = new Float64Array(3 * this.n);
     const geometry = new THREE.BufferGeometry();
     this.attribute = new THREE.BufferAttribute(new Float32Array(3 * this.n), 3);
@@ -105,7 +96,7 @@ export class SgimAnimation {
     geometry.setIndex(new THREE.BufferAttribute(Uint32Array.from(rest.faces), 1));
     this.geometry = geometry;
     this.mesh = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: 0xb8b0a8, roughness: 0.7 }));
-    this.mesh.name = m.source && m.source.name ? String(m.source.name) : name;
+    this.mesh.name = this.manifest.source && this.manifest.source.name ? String(this.manifest.source.name) : name;
     this.mesh.userData.sgim = this;
     await this.setFrame(0);
   }
@@ -117,24 +108,8 @@ export class SgimAnimation {
     if (this.decoded.has(i)) return this.decoded.get(i);
     const raw = this.rawSegments[i];
     if (!raw) throw new FormatError(`${this.name}: segment ${i} is not in the file`);
-    const m = this.manifest, members = raw.members;
-    const sm = (nm) => {
-      const d = members.get(`s${i}/${nm}`);
-      if (!d) throw new FormatError(`${this.name}: segment ${i} lacks member s${i}/${nm}`);
-      return d;
-    };
-    const head = JSON.parse(new TextDecoder('utf-8', { fatal: true }).decode(sm('header')));
-    const first = raw.header.first, frames = raw.header.frames;
-    if (head.first !== first || head.frames !== frames) throw new FormatError(`${this.name}: segment ${i} header does not match its frames`);
-    const common = { ...get(m, 'stream', 'poses') };
-    delete common.member;
-    const ph = { ...(head.poses || {}), ...common };
-    const poses = await decodePoses(sm(get(m, 'stream', 'poses', 'member')), ph);
-    if (poses.b !== this.bones || poses.k !== frames) throw new FormatError(`${this.name}: segment ${i} poses do not match the skeleton`);
-    const fx = m.stream.dt_fix;
-    const fixes = fx ? await decodeFixes(sm(fx.member), frames, this.n, +fx.step, (fx.prediction || 'none') === 'previous-frame') : null;
-    const coefs = this.basis ? await decodeCoefs(sm(m.stream.basis.coefs || 'coefs'), frames, this.basis.m) : null;
-    const seg = { first, frames, poses, fixes, coefs };
+    const seg = await this.decoder.segment(i, raw.members);
+    if (seg.poses.b !== this.bones || seg.poses.k !== seg.frames) throw new FormatError(`${this.name}: segment ${i} poses do not match the skeleton`);
     this.decoded.set(i, seg);
     for (const j of [...this.decoded.keys()]) if (this.decoded.size > KEEP_SEGMENTS && j !== i) this.decoded.delete(j);
     return seg;
@@ -144,41 +119,7 @@ export class SgimAnimation {
   async framePositions(f) {
     if (!(f >= 0 && f < this.available)) throw new RangeError(`${this.name}: frame ${f} outside 0:${this.available}`);
     const seg = await this.segment(Math.floor(f / this.segFrames));
-    const j = f - seg.first, out = this.positions, n = this.n;
-    const X = this.rest.rest, B = this.rest.bones, W = this.rest.weights, P = seg.poses.data, b = this.bones;
-    const base = j * b * 16;
-    {
-      for (let i = 0; i < n; i++) {
-        const x = X[3 * i], y = X[3 * i + 1], z = X[3 * i + 2];
-        let px = 0, py = 0, pz = 0;
-        for (let s = 0; s < 4; s++) {
-          const w = W[4 * i + s];
-          if (w === 0) continue;
-          const o = base + 16 * B[4 * i + s];
-          px += w * (P[o] * x + P[o + 1] * y + P[o + 2] * z + P[o + 3]);
-          py += w * (P[o + 4] * x + P[o + 5] * y + P[o + 6] * z + P[o + 7]);
-          pz += w * (P[o + 8] * x + P[o + 9] * y + P[o + 10] * z + P[o + 11]);
-        }
-        out[3 * i] = px; out[3 * i + 1] = py; out[3 * i + 2] = pz;
-      }
-    }
-    if (seg.coefs) {
-      const { m, fields } = this.basis;
-      for (let c = 0; c < m; c++) {
-        const w = seg.coefs[j * m + c];
-        if (w === 0) continue;
-        const off = 3 * n * c;
-        for (let i = 0; i < 3 * n; i++) out[i] += w * fields[off + i];
-      }
-    }
-    if (seg.fixes) {
-      const fix = seg.fixes[j];
-      for (let q = 0; q < fix.ids.length; q++) {
-        const v = 3 * fix.ids[q];
-        out[v] += fix.values[3 * q]; out[v + 1] += fix.values[3 * q + 1]; out[v + 2] += fix.values[3 * q + 2];
-      }
-    }
-    return out;
+    return this.decoder.frame(seg, f, this.positions);
   }
 
   /** Show frame f: the mesh's position attribute gets its positions. */

@@ -1,15 +1,11 @@
-// Connectivity "original" (skingim/connectivity.py): the input's faces ("draco-index": Draco
-// Edgebreaker with each vertex's own index as its position, or "canon-lzma") and the vertex map
-// (every output vertex a combination of three texels, in the Draco traversal order).
-// The faces are returned in the input's numbering as Draco lists them (the Python decoder also
-// sorts them canonically; the order of triangles does not matter for drawing).
+// The vendored Draco decoder (draco3d, player/vendor) and the mesh decode shared by members faces
+// (codec/faces.js, "draco-index") and mesh (codec/rest_mesh.js): positions, faces, the generic
+// input-index attribute and the surface attributes, a mesh refused when bytes follow it
+// (skingim/codec/faces.py draco_decode_whole).
 
-import { fromBytePlanesZigzag, unxz } from './bytes.js';
-import { FormatError } from './errors.js';
-import { loadScript, playerURL } from './vendor.js';
+import { FormatError } from '../errors.js';
+import { loadScript, vendorBytes } from '../vendor.js';
 
-const BARY_STEP = 16;
-const BARY_ZERO = 8;
 let dracoPromise = null;
 /** Time of the Draco decode and of loading its module (once per page), for the measurements. */
 export const dracoStats = { ms: 0, loadMs: 0 };
@@ -19,9 +15,8 @@ export function draco() {
   if (!dracoPromise) {
     dracoPromise = (async () => {
       const t0 = performance.now();
-      await loadScript('vendor/draco_decoder.js');
-      const wasm = await (await fetch(playerURL('vendor/draco_decoder.wasm'))).arrayBuffer();
-      // eslint-disable-next-line no-undef
+      const DracoDecoderModule = await loadScript('vendor/draco_decoder.js', 'DracoDecoderModule');
+      const wasm = await vendorBytes('vendor/draco_decoder.wasm');
       const mod = await new Promise((resolve) => DracoDecoderModule({ wasmBinary: wasm }).then((m) => resolve(m)));
       dracoStats.loadMs = performance.now() - t0;
       return mod;
@@ -130,63 +125,3 @@ export function renumberFaces(Fd, order, what) {
   return F;
 }
 
-async function dracoDecode(data, n, m) {
-  const counts = 'faces member does not hold the stored vertex and face counts';
-  const { P, Fd } = await decodeDracoMesh(data, 'faces member', (np, nf) => {
-    if (np !== n || nf !== m) throw new FormatError(counts);
-  });
-  const order = new Int32Array(n);
-  const seen = new Uint8Array(n);
-  for (let j = 0; j < n; j++) {
-    const v = Math.round(P[3 * j]);
-    if (v < 0 || v >= n || seen[v]) throw new FormatError(counts);
-    seen[v] = 1;
-    order[j] = v;
-  }
-  return { faces: renumberFaces(Fd, order, 'faces member'), order };
-}
-
-/** decode_faces -> {faces: Uint32Array (3m), order: Int32Array (n)}. */
-export async function decodeFaces(data, encoding, n, m) {
-  if (encoding === 'draco-index') return dracoDecode(data, n, m);
-  if (encoding !== 'canon-lzma') throw new FormatError(`unknown face encoding ${encoding}`);
-  const raw = await unxz(data, 'faces member');
-  if (raw.length !== 12 * m) throw new FormatError(`faces member holds ${raw.length / 4} values, expected ${3 * m}`);
-  const dv = new DataView(raw.buffer, raw.byteOffset, raw.byteLength);
-  const zz = (i) => { const z = dv.getUint32(4 * i, true); return z & 1 ? -((z + 1) / 2) : z / 2; };
-  const F = new Uint32Array(3 * m);
-  let first = 0;
-  for (let i = 0; i < m; i++) {
-    first += zz(i);
-    const a = first, b = first + zz(m + i), c = first + zz(2 * m + i);
-    if (Math.min(a, b, c) < 0 || Math.max(a, b, c) >= n) throw new FormatError('faces member refers to vertices outside the mesh');
-    F.set([a, b, c], 3 * i);
-  }
-  const order = new Int32Array(n);
-  for (let i = 0; i < n; i++) order[i] = i;
-  return { faces: F, order };
-}
-
-/**
- * decode_vertex_map -> {texels: Int32Array (3n) linear texel indices, bary: Float32Array (3n)},
- * rows in the input's vertex order (the Python decoder builds the same rows as a sparse matrix).
- */
-export async function decodeVertexMap(data, n, valid, order) {
-  const raw = await unxz(data, 'vertex map');
-  if (raw.length !== 14 * n) throw new FormatError(`vertex map holds ${raw.length} bytes, expected ${14 * n}`);
-  const p = fromBytePlanesZigzag(raw.subarray(0, 12 * n), 3, n);
-  const texels = new Int32Array(3 * n);
-  const bary = new Float32Array(3 * n);
-  let first = 0;
-  for (let j = 0; j < n; j++) {
-    first += p[0][j];
-    const t = [first, first + p[1][j], first + p[2][j]];
-    for (const x of t) if (x < 0 || x >= valid.length || !valid[x]) throw new FormatError('vertex map refers to texels that are not valid');
-    const b1 = (raw[12 * n + j] - BARY_ZERO) / BARY_STEP;
-    const b2 = (raw[13 * n + j] - BARY_ZERO) / BARY_STEP;
-    const v = order[j];
-    texels.set(t, 3 * v);
-    bary.set([1 - b1 - b2, b1, b2], 3 * v);
-  }
-  return { texels, bary };
-}

@@ -1,8 +1,10 @@
-// WebGL2 side of the player: the rest textures uploaded once, per frame only the pose row, the DT
-// frame and the correction set; one draw call (triangles or wireframe lines); transform feedback
-// reads the vertex shader's positions back.
+// WebGL2 side of the player: what a rest domain's geometry (geometry.js: GimGeometry,
+// VertexGeometry) holds uploaded once, per frame only the pose row, the DT frame and the correction
+// set; one draw call (triangles or wireframe lines); transform feedback reads the vertex shader's
+// positions back.
 
-import { FIX_FRAGMENT_SHADER, FIX_VERTEX_SHADER, FRAGMENT_SHADER, REF_VERTEX_SHADER, VERTEX_SHADER } from './shaders.js';
+import { surfaceArrays } from './geometry.js';
+import { FIX_FRAGMENT_SHADER, FIX_VERTEX_SHADER, FRAGMENT_SHADER, REF_VERTEX_SHADER } from './shaders.js';
 
 const METHODS = { lbs: 0, dqs: 1, orcs: 2 };
 
@@ -54,12 +56,6 @@ export function imageTexture(gl, image, sampler) {
   return t;
 }
 
-/** (a_uv, a_color) arrays of n vertices for a surface: zeros without UVs, ones without colours. */
-function surfaceArrays(surface, n) {
-  return [['a_uv', surface.uv || new Float32Array(2 * n), 2, false],
-    ['a_color', surface.colors || new Float32Array(4 * n).fill(1), 4, false]];
-}
-
 /** Unique undirected edges of a triangle list, for the wireframe. */
 function edges(F) {
   const seen = new Set();
@@ -81,37 +77,68 @@ export class Renderer {
     this.gl = gl;
     this.canvas = canvas;
     if (!gl.getExtension('EXT_color_buffer_float')) throw new Error('WebGL2 without EXT_color_buffer_float: corrections cannot be applied on the GPU');
-    this.prog = program(gl, VERTEX_SHADER, FRAGMENT_SHADER, ['v_pos']);
     this.fixProg = program(gl, FIX_VERTEX_SHADER, FIX_FRAGMENT_SHADER);
-    this.loc = {};
-    const n = gl.getProgramParameter(this.prog, gl.ACTIVE_UNIFORMS);
-    for (let i = 0; i < n; i++) {
-      const name = gl.getActiveUniform(this.prog, i).name;
-      this.loc[name] = gl.getUniformLocation(this.prog, name);
-    }
+    this.programs = new Map(); // vertex shader source -> {prog, loc}
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
     this.wire = false;
   }
 
-  /**
-   * Upload what never changes. `rest` from decoder.readRestPackage (texels) or
-   * vertices.readVertexRestPackage (`domain` "vertices": rest, bones, weights, centers per input
-   * vertex); `mesh` {n output vertices, faces, and for texels: texels (3 per vertex), bary (3 per
-   * vertex), original}; `anim` {method, bones, video {pw, ph, maxValue} or null, fix {domain} or null};
-   * `surface` from surface.readSurface (UVs, colours, base colour factor and texture) or null.
-   */
-  setup(rest, mesh, anim, surface = null) {
+  /** The drawing program of a rest domain's vertex shader (compiled once) and its uniforms. */
+  use(vertexShader) {
     const gl = this.gl;
-    const vertices = rest.domain === 'vertices';
-    const W = vertices ? 1 : rest.W, H = vertices ? 1 : rest.H;
-    this.rest = rest;
-    this.mesh = mesh;
+    if (!this.programs.has(vertexShader)) {
+      const prog = program(gl, vertexShader, FRAGMENT_SHADER, ['v_pos']);
+      const loc = {};
+      const n = gl.getProgramParameter(prog, gl.ACTIVE_UNIFORMS);
+      for (let i = 0; i < n; i++) {
+        const name = gl.getActiveUniform(prog, i).name;
+        loc[name] = gl.getUniformLocation(prog, name);
+      }
+      // uniforms a program does not use are null locations (a no-op to set)
+      this.programs.set(vertexShader, { prog, loc: new Proxy(loc, { get: (o, k) => o[k] ?? null }) });
+    }
+    ({ prog: this.prog, loc: this.loc } = this.programs.get(vertexShader));
+  }
+
+  /**
+   * Upload what never changes. `geometry` a GimGeometry or VertexGeometry (geometry.js); `anim`
+   * {method, bones, video {pw, ph, maxValue} or null, fix {domain} or null}; `surface` from
+   * surface.readSurface (UVs, colours, base colour factor and texture) or null.
+   */
+  setup(geometry, anim, surface = null) {
+    const gl = this.gl;
+    this.use(geometry.vertexShader);
+    this.geometry = geometry;
     this.anim = anim;
-    const u16 = (data) => texture(gl, gl.RGBA16UI, gl.RGBA_INTEGER, gl.UNSIGNED_SHORT, W, H, data);
-    const none = () => u16(new Uint16Array(W * H * 4));
-    this.tex = {
-      mcgim: vertices ? none() : u16(rest.Q), ism: vertices ? none() : u16(rest.ism),
-      wsm: vertices ? none() : u16(rest.wsm), cor: vertices || !rest.cor ? none() : u16(rest.cor),
+    this.surface = surface;
+    this.nOut = geometry.n;
+    this.uploadTextures(geometry, anim, surface);
+    this.setupFixTarget(geometry, anim);
+    this.setupMesh(geometry.arrays(), geometry.faces);
+    this.setupFixPoints();
+    this.setupFeedback();
+    // static uniforms
+    gl.useProgram(this.prog);
+    const L = this.loc;
+    geometry.uniforms(gl, L);
+    gl.uniform1i(L.u_method, METHODS[anim.method]);
+    gl.uniform1i(L.u_useDT, anim.video ? 1 : 0);
+    gl.uniform1i(L.u_dtPH, anim.video ? anim.video.ph : 0);
+    gl.uniform1f(L.u_dtMax, anim.video ? anim.video.maxValue : 1);
+    gl.uniform1i(L.u_fixDomain, anim.fix ? (anim.fix.domain === 'texel' ? 1 : 2) : 0);
+    gl.uniform1i(L.u_fixW, this.fixW);
+    gl.uniform1i(L.u_surface, surface ? 1 : 0);
+    gl.uniform1i(L.u_textured, surface && surface.image ? 1 : 0);
+    gl.uniform4fv(L.u_baseColor, surface ? surface.factor : [1, 1, 1, 1]);
+    this.units = geometry.units;
+    this.units.forEach((name, i) => gl.uniform1i(L[`u_${name}`], i));
+  }
+
+  /** The geometry's rest textures, the pose row, the DT frame and the base colour texture. */
+  uploadTextures(geometry, anim, surface) {
+    const gl = this.gl;
+    this.tex = Object.fromEntries(Object.entries(geometry.textures(gl)).map(([k, a]) => [k, texture(gl, ...a)]));
+    Object.assign(this.tex, {
       pose: texture(gl, gl.RGBA32F, gl.RGBA, gl.FLOAT, 4 * anim.bones, 1, null),
       dt: anim.video
         ? texture(gl, gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, anim.video.pw, 3 * anim.video.ph, null)
@@ -119,18 +146,13 @@ export class Renderer {
       base: surface && surface.image
         ? imageTexture(gl, surface.image, surface.sampler)
         : texture(gl, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, 1, 1, new Uint8Array([255, 255, 255, 255])),
-    };
-    this.surface = surface;
-    // correction target: W x H texels (texel domain) or fixW x ceil(n / fixW) (vertex domain)
-    const nOut = mesh.n;
-    this.nOut = nOut;
-    if (anim.fix) {
-      this.fixW = anim.fix.domain === 'texel' ? W : Math.min(4096, nOut);
-      this.fixH = anim.fix.domain === 'texel' ? H : Math.ceil(nOut / this.fixW);
-    } else {
-      this.fixW = 1;
-      this.fixH = 1;
-    }
+    });
+  }
+
+  /** The correction target: the geometry's fixTarget for the file's correction domain (1 x 1 without). */
+  setupFixTarget(geometry, anim) {
+    const gl = this.gl;
+    [this.fixW, this.fixH] = anim.fix ? geometry.fixTarget(anim.fix.domain) : [1, 1];
     this.tex.fix = texture(gl, gl.RGBA32F, gl.RGBA, gl.FLOAT, this.fixW, this.fixH, null);
     this.fixFB = gl.createFramebuffer();
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.fixFB);
@@ -139,12 +161,11 @@ export class Renderer {
     gl.clearColor(0, 0, 0, 0);
     gl.clear(gl.COLOR_BUFFER_BIT);
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    // vertex attributes: texel references (geometry image) or the vertex's own rest data
-    const arrays = vertices
-      ? [['a_rest', rest.rest, 3, false], ['a_bones', rest.bones, 4, true], ['a_weights', rest.weights, 4, false]]
-        .concat(rest.centers ? [['a_center', rest.centers, 3, false]] : [])
-        .concat(surface ? surfaceArrays(surface, mesh.n) : [])
-      : [['a_texel', mesh.texels, 3, true], ['a_bary', mesh.bary, 3, false]];
+  }
+
+  /** Vertex arrays [name, data, size, isInt] and faces: the triangle and the wireframe VAOs. */
+  setupMesh(arrays, faces) {
+    const gl = this.gl;
     const buffers = arrays.map(([name, data, size, isInt]) => {
       const b = gl.createBuffer();
       gl.bindBuffer(gl.ARRAY_BUFFER, b);
@@ -160,30 +181,28 @@ export class Renderer {
         else gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
       }
     };
-    // the integer attributes not fed from an array need an integer current value (WebGL2 checks
-    // the type at draw time)
-    for (const name of ['a_texel', 'a_bones']) {
-      const loc = gl.getAttribLocation(this.prog, name);
-      if (loc >= 0 && !arrays.some((a) => a[0] === name)) gl.vertexAttribI4i(loc, 0, 0, 0, 0);
-    }
     this.vao = gl.createVertexArray();
     gl.bindVertexArray(this.vao);
     bindArrays();
     this.triBuf = gl.createBuffer();
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.triBuf);
-    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, mesh.faces, gl.STATIC_DRAW);
-    this.nTri = mesh.faces.length;
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, faces, gl.STATIC_DRAW);
+    this.nTri = faces.length;
     gl.bindVertexArray(null);
     this.lineVao = gl.createVertexArray();
     gl.bindVertexArray(this.lineVao);
     bindArrays();
-    const E = edges(mesh.faces);
+    const E = edges(faces);
     const eb = gl.createBuffer();
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, eb);
     gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, E, gl.STATIC_DRAW);
     this.nLines = E.length;
     gl.bindVertexArray(null);
-    // correction points: ids and values of one frame
+  }
+
+  /** The point buffers of one frame's corrections (ids and values), grown on demand. */
+  setupFixPoints() {
+    const gl = this.gl;
     this.fixVao = gl.createVertexArray();
     gl.bindVertexArray(this.fixVao);
     const cap = 1024;
@@ -202,37 +221,20 @@ export class Renderer {
     gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 0, 0);
     gl.bindVertexArray(null);
     this.fixCount = 0;
-    // transform feedback target
+  }
+
+  /** The transform feedback target: the positions of the nOut output vertices. */
+  setupFeedback() {
+    const gl = this.gl;
     this.tfBuf = gl.createBuffer();
     gl.bindBuffer(gl.ARRAY_BUFFER, this.tfBuf);
-    gl.bufferData(gl.ARRAY_BUFFER, nOut * 12, gl.STREAM_READ);
+    gl.bufferData(gl.ARRAY_BUFFER, this.nOut * 12, gl.STREAM_READ);
     gl.bindBuffer(gl.ARRAY_BUFFER, null);
     this.tf = gl.createTransformFeedback();
     gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, this.tf);
     gl.bindBufferBase(gl.TRANSFORM_FEEDBACK_BUFFER, 0, this.tfBuf);
     gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, null);
     gl.bindBuffer(gl.ARRAY_BUFFER, null);
-    // static uniforms
-    gl.useProgram(this.prog);
-    const L = this.loc;
-    gl.uniform1i(L.u_W, W);
-    gl.uniform1i(L.u_mapBits, vertices ? 8 : rest.mapBits);
-    gl.uniform1i(L.u_method, METHODS[anim.method]);
-    gl.uniform1i(L.u_useDT, anim.video ? 1 : 0);
-    gl.uniform1i(L.u_dtPH, anim.video ? anim.video.ph : 0);
-    gl.uniform1f(L.u_dtMax, anim.video ? anim.video.maxValue : 1);
-    gl.uniform1i(L.u_fixDomain, anim.fix ? (anim.fix.domain === 'texel' ? 1 : 2) : 0);
-    gl.uniform1i(L.u_fixW, this.fixW);
-    gl.uniform1i(L.u_original, mesh.original ? 1 : 0);
-    gl.uniform1i(L.u_restDomain, vertices ? 1 : 0);
-    gl.uniform3fv(L.u_offset, rest.offset);
-    gl.uniform3fv(L.u_size, rest.size);
-    gl.uniform1i(L.u_surface, surface ? 1 : 0);
-    gl.uniform1i(L.u_textured, surface && surface.image ? 1 : 0);
-    gl.uniform4fv(L.u_baseColor, surface ? surface.factor : [1, 1, 1, 1]);
-    const units = ['mcgim', 'ism', 'wsm', 'cor', 'dt', 'pose', 'fix', 'base'];
-    units.forEach((name, i) => gl.uniform1i(L[`u_${name}`], i));
-    this.units = units;
   }
 
   /** Per-frame upload: the pose row (4 texels per bone), the DT frame, the correction set. */

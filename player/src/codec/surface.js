@@ -13,8 +13,8 @@
 // so). Normals are not used: the shading stays flat (dFdx / dFdy of the position), as without a
 // surface.
 
-import { get } from './decoder.js';
-import { FormatError } from './errors.js';
+import { get } from './manifest.js';
+import { FormatError } from '../errors.js';
 
 const MAX_JSON = 1 << 24;
 // glTF sampler enums (WebGL's) and their defaults

@@ -1,55 +1,58 @@
-// GLSL of the player: Algorithm 1 per vertex. A texel's position is its 16-bit rest position
-// (MCGIM) skinned by its 4 bones (ISM / WSM, LBS / DQS / ORCS with the centers texture), plus the
-// frame's DT value (D - 0.5) * 2 s_k, plus its closed-loop correction; an output vertex of
-// connectivity "original" is the fixed combination of three such texels (vertex map), plus its
-// own correction. With the vertex-domain rest package ("rest_domain": "vertices") there are no
-// texels: each input vertex carries its rest position, 4 bones and weights (and ORCS center) as
-// vertex attributes and is skinned by the same kernels, plus its correction. The same program
-// draws the mesh and, with transform feedback, reads back the positions it computed (v_pos) for
-// the tests.
+// GLSL of the player: Algorithm 1 per vertex (the frame loop of skingim/codec/decoder.py, and of
+// codec/decoder.js on the CPU), one vertex shader per rest domain over the same skinning kernels.
+// Rest domain "gim" (GIM_VERTEX_SHADER): a texel's position is its 16-bit rest position (MCGIM)
+// skinned by its 4 bones (ISM / WSM, LBS / DQS / ORCS with the centers texture), plus the frame's
+// DT value (D - 0.5) * 2 s_k, plus its closed-loop correction; an output vertex of connectivity
+// "original" is the fixed combination of three such texels (vertex map), plus its own correction.
+// Rest domain "vertices" (VERTICES_VERTEX_SHADER): no texels, each input vertex carries its rest
+// position, 4 bones and weights (and ORCS center) as vertex attributes and is skinned by the same
+// kernels, plus its correction. The program draws the mesh and, with transform feedback, reads back
+// the positions it computed (v_pos) for the tests.
 
-import { MAPS_GLSL } from './maps.js';
+/** GLSL: ivec4 bone indices and vec4 weights of a texel from the two uvec4 map texels
+ * (codec/maps.js decodeIsm / decodeWsm on the GPU). */
+const MAPS_GLSL = `
+uniform int u_mapBits;
+ivec4 ismIndices(uvec4 c) {
+  if (u_mapBits == 8) {
+    uint p = c.r | (c.g << 8u) | (c.b << 16u);
+    return ivec4(int(p & 63u), int((p >> 6u) & 63u), int((p >> 12u) & 63u), int((p >> 18u) & 63u));
+  }
+  uint lo = c.r | (c.g << 16u);
+  uint hi = c.b;
+  return ivec4(int(lo & 4095u), int((lo >> 12u) & 4095u), int(((lo >> 24u) | (hi << 8u)) & 4095u),
+               int((hi >> 4u) & 4095u));
+}
+vec4 wsmWeights(uvec4 c) {
+  float L = u_mapBits == 8 ? 255.0 : 65535.0;
+  vec3 r = vec3(c.rgb) / (L * vec3(2.0, 3.0, 4.0));
+  return vec4(1.0 - r.x - r.y - r.z, r);
+}
+`;
 
-export const VERTEX_SHADER = `#version 300 es
+// The skinning kernels and the output of both rest domains' vertex shaders.
+const COMMON_GLSL = `#version 300 es
 precision highp float;
 precision highp int;
 precision highp usampler2D;
 precision highp sampler2D;
 
-uniform usampler2D u_mcgim;   // W x H RGBA16UI: 16-bit rest positions, alpha = valid
-uniform usampler2D u_ism;     // W x H RGBA16UI: index skinning map
-uniform usampler2D u_wsm;     // W x H RGBA16UI: weight skinning map
-uniform usampler2D u_cor;     // W x H RGBA16UI: ORCS centers (16-bit, same box)
-uniform usampler2D u_dt;      // pw x 3 ph R16UI: the frame's DT, x / y / z planes stacked
 uniform sampler2D u_pose;     // 4 b x 1 RGBA32F: rows [R | T] and the quaternion (w, x, y, z) of each bone
 uniform sampler2D u_fix;      // RGBA32F corrections: W x H (texel domain) or u_fixW wide (vertex domain)
-uniform int u_W;
 uniform int u_method;         // 0 lbs, 1 dqs, 2 orcs
-uniform int u_useDT;
-uniform int u_dtPH;
-uniform float u_dtMax;
-uniform vec3 u_dtScale;       // s_k of the frame
 uniform int u_fixDomain;      // 0 none, 1 texel, 2 vertex
 uniform int u_fixW;
-uniform int u_original;       // 1: three texels and coefficients per vertex
-uniform int u_restDomain;     // 0: texels (geometry image), 1: the input's vertices (attributes)
 uniform vec3 u_offset;
 uniform vec3 u_size;
 uniform mat4 u_mvp;
 
-in ivec3 a_texel;             // linear texel indices y * W + x
-in vec3 a_bary;
-in vec3 a_rest;               // rest_domain "vertices": rest position,
-in ivec4 a_bones;             // bone indices,
-in vec4 a_weights;            // weights (sum one)
-in vec3 a_center;             // and ORCS center of the vertex
 in vec2 a_uv;                 // surface (original.surface): UV set 0,
 in vec4 a_color;              // COLOR_0 (1, 1, 1, 1 without)
 
 out vec3 v_pos;
 out vec2 v_uv;
 out vec4 v_color;
-${MAPS_GLSL}
+
 vec4 poseRow(int bone, int r) { return texelFetch(u_pose, ivec2(4 * bone + r, 0), 0); }
 
 vec4 qmul(vec4 a, vec4 b) {
@@ -102,6 +105,27 @@ vec3 skin(vec3 X, ivec4 idx, vec4 w, vec3 C, int ref) {
   return qrot(qb, X - C) + blendAffine(idx, w, C);
 }
 
+`;
+
+// Rest domain "gim": the texels of the geometry image (MCGIM, ISM / WSM, CoR textures), the DT frame
+// and the texel corrections; an output vertex is one texel (connectivity "gim") or the vertex map's
+// combination of three (connectivity "original").
+export const GIM_VERTEX_SHADER = `${COMMON_GLSL}
+uniform usampler2D u_mcgim;   // W x H RGBA16UI: 16-bit rest positions, alpha = valid
+uniform usampler2D u_ism;     // W x H RGBA16UI: index skinning map
+uniform usampler2D u_wsm;     // W x H RGBA16UI: weight skinning map
+uniform usampler2D u_cor;     // W x H RGBA16UI: ORCS centers (16-bit, same box)
+uniform usampler2D u_dt;      // pw x 3 ph R16UI: the frame's DT, x / y / z planes stacked
+uniform int u_W;
+uniform int u_useDT;
+uniform int u_dtPH;
+uniform float u_dtMax;
+uniform vec3 u_dtScale;       // s_k of the frame
+uniform int u_original;       // 1: three texels and coefficients per vertex
+
+in ivec3 a_texel;             // linear texel indices y * W + x
+in vec3 a_bary;
+${MAPS_GLSL}
 vec3 texelPosition(int t) {
   ivec2 p = ivec2(t % u_W, t / u_W);
   vec3 X = vec3(texelFetch(u_mcgim, p, 0).rgb) / 65535.0 * u_size + u_offset;
@@ -121,17 +145,32 @@ vec3 texelPosition(int t) {
 
 void main() {
   vec3 P;
-  if (u_restDomain == 1) {
-    int dom = 0;                       // slots are in bone order here: find the dominant one
-    for (int i = 1; i < 4; i++) if (a_weights[i] > a_weights[dom]) dom = i;
-    P = skin(a_rest, a_bones, a_weights, a_center, dom);
-  } else if (u_original == 1) {
+  if (u_original == 1) {
     P = a_bary.x * texelPosition(a_texel.x);
     if (a_bary.y != 0.0) P += a_bary.y * texelPosition(a_texel.y);
     if (a_bary.z != 0.0) P += a_bary.z * texelPosition(a_texel.z);
   } else {
     P = texelPosition(a_texel.x);
   }
+  if (u_fixDomain == 2) P += texelFetch(u_fix, ivec2(gl_VertexID % u_fixW, gl_VertexID / u_fixW), 0).xyz;
+  v_pos = P;
+  v_uv = a_uv;
+  v_color = a_color;
+  gl_Position = u_mvp * vec4(P, 1.0);
+}
+`;
+
+// Rest domain "vertices": each input vertex skinned from its own attributes, then its correction.
+export const VERTICES_VERTEX_SHADER = `${COMMON_GLSL}
+in vec3 a_rest;               // rest position,
+in ivec4 a_bones;             // bone indices,
+in vec4 a_weights;            // weights (sum one)
+in vec3 a_center;             // and ORCS center of the vertex
+
+void main() {
+  int dom = 0;                       // slots are in bone order here: find the dominant one
+  for (int i = 1; i < 4; i++) if (a_weights[i] > a_weights[dom]) dom = i;
+  vec3 P = skin(a_rest, a_bones, a_weights, a_center, dom);
   if (u_fixDomain == 2) P += texelFetch(u_fix, ivec2(gl_VertexID % u_fixW, gl_VertexID / u_fixW), 0).xyz;
   v_pos = P;
   v_uv = a_uv;

@@ -6,8 +6,8 @@
 // packed for the GPU: per frame and bone 4 RGBA32F texels, rows [R | T] and the unit quaternion
 // (w, x, y, z).
 
-import { unxz } from './bytes.js';
-import { FormatError } from './errors.js';
+import { unxz } from '../bytes.js';
+import { FormatError } from '../errors.js';
 
 async function decompress(method, data) {
   if (method === 'lzma') return unxz(data, 'pose stream');

@@ -3,8 +3,8 @@
 // frame's offset w_j B_j c_fj (summed over j) is added to the skinned vertices before the
 // corrections; the player folds both into one dense correction set per frame.
 
-import { fromBytePlanesZigzag, unxz } from './bytes.js';
-import { FormatError } from './errors.js';
+import { fromBytePlanesZigzag, unxz } from '../bytes.js';
+import { FormatError } from '../errors.js';
 
 const MAX_COMPONENTS = 256;
 
@@ -20,26 +20,34 @@ export function basisInfo(b) {
 }
 
 /**
- * `basis` member -> Float32Array (m * 3n): field j's vertex v axis a at 3n j + 3 v + a, input
- * order, scaled by w_j. Layout: 3m rows of n values (row 3j + a), traversal order, each the
+ * decode_basis: `basis` member -> Float64Array (m * 3n) of integers: field j's vertex v axis a at
+ * 3n j + 3 v + a, input order. Layout: 3m rows of n values (row 3j + a), traversal order, each the
  * differences along it; zigzag, four byte planes, lzma.
  */
-export async function decodeBasis(data, order, info) {
-  const n = order.length, { m, scales } = info;
+export async function decodeBasis(data, order, m) {
+  const n = order.length;
   const raw = await unxz(data, 'basis member');
   if (raw.length !== 12 * m * n) throw new FormatError(`basis member holds ${raw.length} bytes, expected ${12 * m * n}`);
   const rows = fromBytePlanesZigzag(raw, 3 * m, n);
-  const out = new Float32Array(3 * m * n);
+  const out = new Float64Array(3 * m * n);
   for (let j = 0; j < m; j++) {
     for (let a = 0; a < 3; a++) {
       const r = rows[3 * j + a];
       let acc = 0;
       for (let t = 0; t < n; t++) {
         acc += r[t];
-        out[3 * n * j + 3 * order[t] + a] = acc * scales[j];
+        out[3 * n * j + 3 * order[t] + a] = acc;
       }
     }
   }
+  return out;
+}
+
+/** basis_fields: the integer fields scaled by w_j -> Float32Array (m * 3n), same layout. */
+export function basisFields(B, scales) {
+  const m = scales.length, n3 = B.length / m;
+  const out = new Float32Array(B.length);
+  for (let j = 0; j < m; j++) for (let i = 0; i < n3; i++) out[n3 * j + i] = B[n3 * j + i] * scales[j];
   return out;
 }
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -612,5 +613,101 @@ def test_member_with_a_tail_shows_a_message(browser, encoded, tmp_path, case, me
             with Decoder(bad) as d:
                 for _ in d.frames():
                     pass
+    finally:
+        _close(browser)
+
+
+_PLAY_SCRIPT = """
+const [speed, loop, ms, done] = [arguments[0], arguments[1], arguments[2], arguments[arguments.length - 1]];
+(async () => {
+const api = window.skingim;
+api.pause();
+// a small canvas: software GL draws each frame in a few ms, so the timing is the player's
+const c = document.getElementById('view');
+Object.assign(c.style, {position: 'fixed', left: '0', top: '0', width: '240px', height: '160px'});
+await new Promise((r) => setTimeout(r, 300));
+await api.setFrame(0);
+const sel = document.getElementById('speed');
+sel.value = String(speed);
+sel.dispatchEvent(new Event('change'));
+const box = document.getElementById('loop');
+if (box.checked !== loop) box.click();
+const seen = [0];
+let fps = null, stopped = null;
+const t0 = performance.now();
+document.getElementById('play').click();
+const poll = () => {
+  const t = performance.now() - t0;
+  if (api.frame !== seen[seen.length - 1]) seen.push(api.frame);
+  const text = document.getElementById('fps').textContent;
+  if (t > 900 && api.playing()) fps = text;
+  if (!api.playing() && stopped === null) stopped = t;
+  if (t < ms) requestAnimationFrame(poll);
+  else {
+    const playing = api.playing();
+    api.pause();
+    done({seen, fps, stopped, playing, last: api.frame, fpsPaused: document.getElementById('fps').textContent});
+  }
+};
+requestAnimationFrame(poll);
+})();
+"""
+
+
+@needs_browser
+def test_page_explains_orbit_zoom_and_drop(browser, encoded):
+    """The page says how to orbit, zoom and open a file, and has the speed, loop and fps controls."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        help_text = browser.find_element("id", "help").text.lower()
+        for word in ("drag", "orbit", "zoom", "drop"):
+            assert word in help_text, help_text
+        for el in ("speed", "loop", "fps"):
+            assert browser.find_element("id", el).is_displayed()
+        assert browser.find_element("id", "loop").is_selected()  # loops by default
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_fps_readout_and_loop_on(browser, encoded):
+    """While playing, the readout shows the frames shown per second (a number); paused, a dash. With
+    loop on (the default) the 12-frame clip wraps to its start and keeps playing."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        r = browser.execute_async_script(_PLAY_SCRIPT, 1, True, 2500)
+        m = re.fullmatch(r"(\d+(?:\.\d)?) fps", r["fps"] or "")
+        assert m and 0.5 < float(m.group(1)) < 200, r
+        assert r["fpsPaused"] == "- fps", r
+        assert r["playing"] and r["stopped"] is None, r
+        # wrapped: the frames went past the last one back to the start at least once
+        assert any(b < a for a, b in zip(r["seen"], r["seen"][1:])), r["seen"]
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_speed_and_loop_off(browser, encoded):
+    """Loop off: the playback stops at the last frame and stays there. Speed 0.5 reaches it in
+    11 / (0.5 x 30) = 0.73 s, speed 0.25 in 1.47 s: twice the speed, half the time; the frames are
+    shown in order, none repeated."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        k = api["stats"]["frames"]
+        fps = api["stats"]["fps_file"]
+        times = {}
+        for speed in (0.5, 0.25):
+            r = browser.execute_async_script(_PLAY_SCRIPT, speed, False, 1000 * (k / (speed * fps)) + 1200)
+            assert r["stopped"] is not None and not r["playing"], r
+            assert r["last"] == k - 1 and r["seen"][-1] == k - 1, r
+            assert r["seen"] == sorted(set(r["seen"])), r["seen"]  # forward only, no wrap
+            times[speed] = r["stopped"] / 1000
+            want = (k - 1) / (speed * fps)
+            assert want - 0.05 < times[speed] < want + 0.35, (speed, times[speed], want)
+        ratio = times[0.25] / times[0.5]
+        assert 1.6 < ratio < 2.4, times
     finally:
         _close(browser)

@@ -9,7 +9,7 @@ bytes (player/tools/replay_golden.mjs):
 * every member case of members.json (the closed-form inputs of `make_golden.member_cases`): the JS
   decoder's output equals the Python decoder's (exactly where it is integer);
 * every truncation of every member (each prefix length; a dense sample of the longer golden
-  members, every length with -m slow) throws the player's FormatError: never a hang, a TypeError
+  members, every length in the slow test) throws the player's FormatError: never a hang, a TypeError
   or a silently wrong result. The DT video member is WebCodecs' and is not replayed.
 
 Node is Debian's (`nodejs` in the Makefile's APT_PACKAGES; node 18 on bookworm).
@@ -31,6 +31,7 @@ TOOL = GOLDEN.parents[2] / "player" / "tools" / "replay_golden.mjs"
 HEX = json.loads((GOLDEN / "members.json").read_text())
 CASES = make_golden.member_cases()
 FILES = sorted(make_golden.CASES)
+SAMPLE = 100  # prefix lengths of a golden member in the default run (every one: the slow test)
 
 pytestmark = pytest.mark.skipif(NODE is None, reason="node not found (Debian package nodejs)")
 
@@ -106,11 +107,9 @@ def _dt_frames(path, out) -> int | None:
     return L
 
 
-@pytest.fixture(scope="module")
-def replay(tmp_path_factory, request):
-    """The node replay of every golden file and member case (one run for the module)."""
-    tmp = tmp_path_factory.mktemp("replay")
-    slow = request.config.getoption("-m", default="") == "slow"
+def _replay(tmp, max_lengths: int, timeout: float) -> dict:
+    """Run the node replay of every golden file and member case, `max_lengths` prefix lengths a
+    golden member at most."""
     files = []
     for name in FILES:
         path = GOLDEN / f"{name}.sgim"
@@ -118,14 +117,20 @@ def replay(tmp_path_factory, request):
         L = _dt_frames(path, dt)
         files.append({"name": f"{name}.sgim", "path": str(path), "out": str(tmp / f"{name}.f64"),
                       "dt": str(dt) if L else None, "dtMax": L})
-    job = {"files": files, "members": _member_jobs(), "truncate": {"max": 100000 if slow else 100}}
+    job = {"files": files, "members": _member_jobs(), "truncate": {"max": max_lengths}}
     (tmp / "job.json").write_text(json.dumps(job))
     run = subprocess.run([NODE, str(TOOL), str(tmp / "job.json")], capture_output=True, text=True,
-                         timeout=1800 if slow else 300)
+                         timeout=timeout)
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout)
     return {"files": {f["name"][: -len(".sgim")]: (f, job["files"][i]) for i, f in enumerate(out["files"])},
             "members": {m["name"]: m for m in out["members"]}}
+
+
+@pytest.fixture(scope="module")
+def replay(tmp_path_factory):
+    """The node replay (one run for the module): a dense sample of 100 prefix lengths a member."""
+    return _replay(tmp_path_factory.mktemp("replay"), SAMPLE, 300)
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -212,7 +217,7 @@ def test_js_member_decoders_read_the_golden_members(replay, name):
 
 
 def _assert_all_refused(what: str, t: dict):
-    assert t["tried"] >= min(t["size"], 100), (what, t)
+    assert t["tried"] >= min(t["size"], SAMPLE), (what, t)
     assert t["otherCount"] == 0 and t["formatErrors"] == t["tried"], (what, t)
 
 
@@ -232,3 +237,15 @@ def test_every_truncation_of_a_golden_member_is_a_format_error(replay, name):
     assert len(tried) >= 4
     for member, t in tried.items():
         _assert_all_refused(f"{name}: {member}", t)
+
+
+@pytest.mark.slow
+def test_every_prefix_of_every_golden_member_is_a_format_error(tmp_path):
+    """Every prefix length of every member of every golden file (some 400 k decodes: minutes)."""
+    out = _replay(tmp_path, 10**9, 3600)
+    for name in FILES:
+        got, _ = out["files"][name]
+        for member, t in got["truncations"].items():
+            if "skipped" not in t:
+                assert t["tried"] == t["size"], (name, member, t)
+                _assert_all_refused(f"{name}: {member}", t)

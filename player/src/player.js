@@ -257,8 +257,6 @@ class Player {
     api.play = () => this.play(true);
     api.setSpeed = (s) => this.setSpeed(s);
     api.setLoop = (on) => this.setLoop(on);
-    // the playback clock: frames advanced since play started, not wrapped (speed x fps x seconds)
-    api.clock = () => (this.playing ? ((performance.now() - this.start) / 1000) * this.fps * this.speed : null);
     api.playing = () => this.playing;
     // a rendering of positions given by the caller (the tests: the Python decoder's, or the
     // input's), with optionally a surface given too: {uv, colors, factor, faces (lists), image

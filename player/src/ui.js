@@ -43,7 +43,9 @@ export class OrbitCamera {
   }
 }
 
-/** Frames shown per second over the last second of playback (the readout). */
+const FPS_WINDOW_MS = 2000;
+
+/** Frames shown per second over the last two seconds of playback (the readout). */
 class FpsMeter {
   constructor() { this.times = []; }
 
@@ -51,12 +53,12 @@ class FpsMeter {
 
   tick(t) {
     this.times.push(t);
-    while (this.times.length && this.times[0] < t - 1000) this.times.shift();
+    while (this.times.length && this.times[0] < t - FPS_WINDOW_MS) this.times.shift();
   }
 
-  /** null until two frames were shown within the last second. */
+  /** null until two frames were shown within the window. */
   value(now) {
-    const ts = this.times.filter((t) => t >= now - 1000);
+    const ts = this.times.filter((t) => t >= now - FPS_WINDOW_MS);
     if (ts.length < 2) return null;
     return (1000 * (ts.length - 1)) / Math.max(1, ts[ts.length - 1] - ts[0]);
   }

@@ -633,7 +633,15 @@ sel.dispatchEvent(new Event('change'));
 const box = document.getElementById('loop');
 if (box.checked !== loop) box.click();
 const seen = [0];
-let fps = null, stopped = null;
+// [ms since play at the start of the player's animation-frame callback that chose it, frame]
+// each time the frame label changes (showFrame): the time the frame was chosen, not drawn
+const shown = [];
+let fps = null, stopped = null, tick = null;
+const raf = window.requestAnimationFrame.bind(window);
+window.requestAnimationFrame = (cb) => raf((ts) => { tick = performance.now() - t0; cb(ts); });
+const label = document.getElementById('frameLabel');
+const obs = new MutationObserver(() => shown.push([tick, parseInt(label.textContent, 10) - 1]));
+obs.observe(label, {childList: true, characterData: true, subtree: true});
 const t0 = performance.now();
 document.getElementById('play').click();
 const poll = () => {
@@ -642,14 +650,16 @@ const poll = () => {
   const text = document.getElementById('fps').textContent;
   if (t > 900 && api.playing()) fps = text;
   if (!api.playing() && stopped === null) stopped = t;
-  if (t < ms) requestAnimationFrame(poll);
+  if (t < ms) raf(poll);
   else {
     const playing = api.playing();
+    obs.disconnect();
+    window.requestAnimationFrame = raf;
     api.pause();
-    done({seen, fps, stopped, playing, last: api.frame, fpsPaused: document.getElementById('fps').textContent});
+    done({seen, shown, fps, stopped, playing, last: api.frame, fpsPaused: document.getElementById('fps').textContent});
   }
 };
-requestAnimationFrame(poll);
+raf(poll);
 })();
 """
 
@@ -690,24 +700,28 @@ def test_fps_readout_and_loop_on(browser, encoded):
 
 @needs_browser
 def test_speed_and_loop_off(browser, encoded):
-    """Loop off: the playback stops at the last frame and stays there. Speed 0.5 reaches it in
-    11 / (0.5 x 30) = 0.73 s, speed 0.25 in 1.47 s: twice the speed, half the time; the frames are
-    shown in order, none repeated."""
+    """Loop off: the playback stops at the last frame and stays there, the frames shown in order.
+    Speed: each frame shown is the one of speed x fps frames a second since play (to the frame, at
+    the moment it was chosen; a slow machine shows fewer of them), so speed 0.5 shows the frames
+    twice as fast as speed 0.25."""
     api = _open(browser, encoded["horse_original"])
     try:
         assert api["state"] == "ready", api
         k = api["stats"]["frames"]
         fps = api["stats"]["fps_file"]
-        times = {}
+        checked = 0
         for speed in (0.5, 0.25):
-            r = browser.execute_async_script(_PLAY_SCRIPT, speed, False, 1000 * (k / (speed * fps)) + 1200)
+            rate = speed * fps / 1000  # frames a millisecond
+            r = browser.execute_async_script(_PLAY_SCRIPT, speed, False, (k / rate) + 2500)
             assert r["stopped"] is not None and not r["playing"], r
             assert r["last"] == k - 1 and r["seen"][-1] == k - 1, r
             assert r["seen"] == sorted(set(r["seen"])), r["seen"]  # forward only, no wrap
-            times[speed] = r["stopped"] / 1000
-            want = (k - 1) / (speed * fps)
-            assert want - 0.05 < times[speed] < want + 0.35, (speed, times[speed], want)
-        ratio = times[0.25] / times[0.5]
-        assert 1.6 < ratio < 2.4, times
+            assert r["stopped"] >= (k - 1) / rate - 20, r  # not before its time
+            for t, f in r["shown"]:
+                assert f <= rate * t + 1, (speed, r["shown"])  # never ahead of the clock
+                if 0 < f < k - 1:
+                    assert abs(f - rate * t) <= 1.0, (speed, r["shown"])
+                    checked += 1
+        assert checked >= 2
     finally:
         _close(browser)

@@ -656,7 +656,8 @@ const poll = () => {
     obs.disconnect();
     window.requestAnimationFrame = raf;
     api.pause();
-    done({seen, shown, fps, stopped, playing, last: api.frame, fpsPaused: document.getElementById('fps').textContent});
+    const fpsPaused = document.getElementById('fps').textContent;
+    done({seen, shown, fps, stopped, playing, last: api.frame, fpsPaused});
   }
 };
 raf(poll);
@@ -693,7 +694,7 @@ def test_fps_readout_and_loop_on(browser, encoded):
         assert r["fpsPaused"] == "- fps", r
         assert r["playing"] and r["stopped"] is None, r
         # wrapped: the frames went past the last one back to the start at least once
-        assert any(b < a for a, b in zip(r["seen"], r["seen"][1:])), r["seen"]
+        assert any(b < a for a, b in zip(r["seen"], r["seen"][1:], strict=False)), r["seen"]
     finally:
         _close(browser)
 

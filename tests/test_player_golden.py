@@ -242,7 +242,8 @@ def test_every_truncation_of_a_golden_member_is_a_format_error(replay, name):
 
 @pytest.mark.slow
 def test_every_prefix_of_every_golden_member_is_a_format_error(tmp_path):
-    """Every prefix length of every member of every golden file (some 400 k decodes: minutes)."""
+    """Every prefix length of every member of every golden file (some 400 k decodes: 18 min measured
+    on the shared 2-core machine)."""
     out = _replay(tmp_path, 10**9, 3600)
     for name in FILES:
         got, _ = out["files"][name]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -614,5 +615,116 @@ def test_member_with_a_tail_shows_a_message(browser, encoded, tmp_path, case, me
             with Decoder(bad) as d:
                 for _ in d.frames():
                     pass
+    finally:
+        _close(browser)
+
+
+_PLAY_SCRIPT = """
+const [speed, loop, ms, done] = [arguments[0], arguments[1], arguments[2], arguments[arguments.length - 1]];
+(async () => {
+const api = window.skingim;
+api.pause();
+// a small canvas: software GL draws each frame in a few ms, so the timing is the player's
+const c = document.getElementById('view');
+Object.assign(c.style, {position: 'fixed', left: '0', top: '0', width: '240px', height: '160px'});
+await new Promise((r) => setTimeout(r, 300));
+await api.setFrame(0);
+const sel = document.getElementById('speed');
+sel.value = String(speed);
+sel.dispatchEvent(new Event('change'));
+const box = document.getElementById('loop');
+if (box.checked !== loop) box.click();
+const seen = [0];
+// [ms since play at the start of the player's animation-frame callback that chose it, frame]
+// each time the frame label changes (showFrame): the time the frame was chosen, not drawn
+const shown = [];
+let fps = null, stopped = null, tick = null;
+const raf = window.requestAnimationFrame.bind(window);
+window.requestAnimationFrame = (cb) => raf((ts) => { tick = performance.now() - t0; cb(ts); });
+const label = document.getElementById('frameLabel');
+const obs = new MutationObserver(() => shown.push([tick, parseInt(label.textContent, 10) - 1]));
+obs.observe(label, {childList: true, characterData: true, subtree: true});
+const t0 = performance.now();
+document.getElementById('play').click();
+const poll = () => {
+  const t = performance.now() - t0;
+  if (api.frame !== seen[seen.length - 1]) seen.push(api.frame);
+  const text = document.getElementById('fps').textContent;
+  if (t > 900 && api.playing()) fps = text;
+  if (!api.playing() && stopped === null) stopped = t;
+  if (t < ms) raf(poll);
+  else {
+    const playing = api.playing();
+    obs.disconnect();
+    window.requestAnimationFrame = raf;
+    api.pause();
+    const fpsPaused = document.getElementById('fps').textContent;
+    done({seen, shown, fps, stopped, playing, last: api.frame, fpsPaused});
+  }
+};
+raf(poll);
+})();
+"""
+
+
+@needs_browser
+def test_page_explains_orbit_zoom_and_drop(browser, encoded):
+    """The page says how to orbit, zoom and open a file, and has the speed, loop and fps controls."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        help_text = browser.find_element("id", "help").text.lower()
+        for word in ("drag", "orbit", "zoom", "drop"):
+            assert word in help_text, help_text
+        for el in ("speed", "loop", "fps"):
+            assert browser.find_element("id", el).is_displayed()
+        assert browser.find_element("id", "loop").is_selected()  # loops by default
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_fps_readout_and_loop_on(browser, encoded):
+    """While playing, the readout shows the frames shown per second (a number); paused, a dash. With
+    loop on (the default) the 12-frame clip wraps to its start and keeps playing."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        r = browser.execute_async_script(_PLAY_SCRIPT, 1, True, 2500)
+        m = re.fullmatch(r"(\d+(?:\.\d)?) fps", r["fps"] or "")
+        assert m and 0.5 < float(m.group(1)) < 200, r
+        assert r["fpsPaused"] == "- fps", r
+        assert r["playing"] and r["stopped"] is None, r
+        # wrapped: the frames went past the last one back to the start at least once
+        assert any(b < a for a, b in zip(r["seen"], r["seen"][1:], strict=False)), r["seen"]
+    finally:
+        _close(browser)
+
+
+@needs_browser
+def test_speed_and_loop_off(browser, encoded):
+    """Loop off: the playback stops at the last frame and stays there, the frames shown in order.
+    Speed: each frame shown is the one of speed x fps frames a second since play (to the frame, at
+    the moment it was chosen; a slow machine shows fewer of them), so speed 0.5 shows the frames
+    twice as fast as speed 0.25."""
+    api = _open(browser, encoded["horse_original"])
+    try:
+        assert api["state"] == "ready", api
+        k = api["stats"]["frames"]
+        fps = api["stats"]["fps_file"]
+        checked = 0
+        for speed in (0.5, 0.25):
+            rate = speed * fps / 1000  # frames a millisecond
+            r = browser.execute_async_script(_PLAY_SCRIPT, speed, False, (k / rate) + 2500)
+            assert r["stopped"] is not None and not r["playing"], r
+            assert r["last"] == k - 1 and r["seen"][-1] == k - 1, r
+            assert r["seen"] == sorted(set(r["seen"])), r["seen"]  # forward only, no wrap
+            assert r["stopped"] >= (k - 1) / rate - 20, r  # not before its time
+            for t, f in r["shown"]:
+                assert f <= rate * t + 1, (speed, r["shown"])  # never ahead of the clock
+                if 0 < f < k - 1:
+                    assert abs(f - rate * t) <= 1.0, (speed, r["shown"])
+                    checked += 1
+        assert checked >= 2
     finally:
         _close(browser)

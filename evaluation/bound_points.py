@@ -68,7 +68,8 @@ def main(argv=None) -> int:
     lines = ["# Our rate at the three bounds (input and traversal vertex order)\n",
              f"Measured at commit {commit} on {platform.machine()} ({platform.platform()}), "
              f"`python -m evaluation.bound_points`; the other methods from {Path(args.summary).name} "
-             "of the last full `make reproduce` run (their code unchanged since; see results/README.md).\n",
+             "of the last full `make reproduce` run (results/summary.md; the baselines' code unchanged "
+             "since).\n",
              "| data | bound | order | bytes | bpvf | max vertex error % | max HD % | best other "
              "| ours / best |",
              "|---|---|---|---|---|---|---|---|---|"]

@@ -1,4 +1,4 @@
-"""The `.sgim` single-file container, version 3 (byte layout in docs/format.md).
+"""The `.sgim` single-file container, version 4 (byte layout in docs/format.md).
 
 A file is a fixed header, the rest package, then self-contained segments, then an end record::
 
@@ -420,7 +420,7 @@ class _MemberReader(io.RawIOBase):
 
 
 class ContainerReader:
-    """Read a `.sgim` file (container version 3).
+    """Read a `.sgim` file (container version 4, or 3 whose manifest is plain JSON).
 
     Opening reads and verifies the rest package (header, manifest, rest members: every CRC-32 and
     the rest digest), then walks the segment headers without reading segment data. A segment is

@@ -2,11 +2,13 @@
 
 With ``vertex_order`` "input" (the default) the decoded mesh keeps the input's vertex numbers: the
 ``mesh`` member carries the input index of every Draco vertex, about 6 bits a vertex after lzma
-(horse_gallop: 6.6 kB of a 45 kB file). With "traversal" the encoder first renumbers the input in
-the order Draco's Edgebreaker visits its rest mesh, so that the member's index stream is
-0, 1, 2, ... (a few bytes): the decoded mesh is the same mesh with its vertices in that order, as
-Draco itself, gltfpack and the per-frame Draco and PCA baselines give theirs. Nothing else in the
-file changes; the manifest's ``original.vertex_order`` says which numbering the output has.
+(horse_gallop: 6.6 kB of a 45 kB file). With "traversal" the encoder renumbers the input, once its
+skeleton is fitted or read, in the order Draco's Edgebreaker visits the rest mesh, so that the
+member's index stream is 0, 1, 2, ... (a few bytes): the decoded mesh is the same mesh with its
+vertices in that order, as Draco itself, gltfpack and the per-frame Draco and PCA baselines give
+theirs. The other members hold the same content in the new numbering (the pose fits' float sums
+run in another order, so the stream may differ by a few bytes); the manifest's
+``original.vertex_order`` says which numbering the output has.
 
 `traversal_order(V, F)` depends only on the rest pose and the faces, so a program holding the input
 (``skingim eval``, evaluation/) recomputes the numbering to compare vertex by vertex:
@@ -21,14 +23,16 @@ import numpy as np
 
 from skingim.animation import Animation
 from skingim.codec.rest_mesh import encode_rest_mesh
+from skingim.errors import SkingimError
 from skingim.io.frames import FrameSource
 
 __all__ = ["VERTEX_ORDERS", "traversal_order", "renumber", "renumber_stage", "source_order",
            "in_output_order"]
 
 VERTEX_ORDERS = ("input", "traversal")
-ORDER_BITS = 12  # the positions' bits of the Draco encode that gives the order (the order does not
-# depend on them: Edgebreaker's traversal follows the connectivity; the encoder checks it is kept)
+ORDER_BITS = 12  # the positions' bits of the Draco encode that gives the order (Edgebreaker's
+# traversal follows the connectivity; on every shared mesh the encoder's own Draco encode of the
+# renumbered mesh visits it in the same order, and if it did not the index stream would only cost more)
 
 
 def traversal_order(V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
@@ -103,9 +107,9 @@ def source_order(anim: Animation, manifest: dict) -> np.ndarray | None:
         return None
     order = traversal_order(anim.rest_pose, anim.F)
     if order is None:
-        raise ValueError("the file's vertices are in traversal order, but Draco does not keep this input")
+        raise SkingimError("the file's vertices are in traversal order, but Draco does not keep this "
+                           "input's mesh, so its numbering cannot be recomputed")
     return order
-
 
 
 def in_output_order(anim: Animation, manifest: dict) -> Animation:

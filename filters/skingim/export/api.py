@@ -110,6 +110,7 @@ def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object, obje
             surface = dec.surface
         return rig, P, {"reference": "decoded .sgim", "sgim_bytes": os.path.getsize(src)}, None, surface
     from skingim.codec.encoder import encode_animation
+    from skingim.codec.vertex_order import in_output_order
     from skingim.io import load_animation, require_surface
 
     anim = load_animation(src)
@@ -138,6 +139,7 @@ def _rig_of(src: str, settings, report) -> tuple[Rig, object, dict, object, obje
         with Decoder(sgim) as dec:
             rig = rig_from_decoder(dec)
             surface = dec.surface
+            anim = in_output_order(anim, dec.manifest)  # --vertex-order traversal: the rig's numbering
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     rig.name = anim.name or rig.name

@@ -106,3 +106,18 @@ def test_traversal_needs_the_vertex_domain(cow12, tmp_path):
     with pytest.raises(SkingimError, match="vertex order 'traversal' needs"):
         encode_animation(cow12, tmp_path / "x.sgim", vertex_order="traversal", connectivity="gim")
     assert not (tmp_path / "x.sgim").exists()
+
+
+def test_export_in_traversal_order_reaches_the_same_error(cow12, tmp_path):
+    """`skingim export --vertex-order traversal`: the rig comes out renumbered, and the export
+    compares it with the input in that numbering (the same errors as in the input's order)."""
+    from skingim.codec.settings import EncodeSettings
+    from skingim.export.api import export_animation
+
+    src = tmp_path / "cow12.npz"
+    np.savez(src, vertices=np.asarray(cow12.P), faces=cow12.F)
+    got = {o: export_animation(src, tmp_path / f"{o}.glb", EncodeSettings(vertex_order=o)) for o in
+           ("input", "traversal")}
+    assert 0.05 < got["traversal"]["max_error_pct"] <= 0.3
+    assert got["traversal"]["max_error_pct"] == pytest.approx(got["input"]["max_error_pct"], rel=0.05)
+    assert got["traversal"]["sgim_bytes"] < got["input"]["sgim_bytes"] - 1500

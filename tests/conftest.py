@@ -20,17 +20,25 @@ def datasets() -> Path:
 
 
 def rewrite_container(src, dst, replace: dict, manifest: dict | None = None) -> None:
-    """Copy a container with some rest members replaced (and optionally another manifest); the
-    checksums and digests are valid, so only the members' content differs."""
+    """Copy a container with some members (rest or segment) replaced, each by the bytes given or
+    by fn(its bytes) for a callable (and optionally another manifest); the checksums and digests
+    are valid, so only the members' content differs."""
     from skingim.container import ContainerReader, ContainerWriter
+
+    def content(name: str) -> bytes:
+        data = r.read(name)
+        if name not in replace:
+            return data
+        new = replace[name]
+        return new(data) if callable(new) else new
 
     with ContainerReader(src) as r, ContainerWriter(dst, manifest or r.manifest) as w:
         for name in r.manifest["members"]:
-            w.add(name, replace.get(name, r.read(name)))
+            w.add(name, content(name))
         for sg in r.segments:
             w.begin_segment(sg.first, sg.frames)
             for name in r.segment(sg.index):
-                w.add(name, r.read(name), "stream")
+                w.add(name, content(name), "stream")
 
 
 # ------------------------------------------------------------------------------------------------

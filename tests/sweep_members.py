@@ -37,15 +37,9 @@ def _decode(path: Path, out: Path):
 
 
 def _rewrite(src: Path, dst: Path, name: str | None, fn, manifest=None) -> None:
-    from skingim.container import ContainerReader, ContainerWriter
+    from conftest import rewrite_container
 
-    with ContainerReader(src) as r, ContainerWriter(dst, manifest or r.manifest) as w:
-        for n in r.manifest["members"]:
-            w.add(n, fn(r.read(n)) if n == name else r.read(n))
-        for sg in r.segments:
-            w.begin_segment(sg.first, sg.frames)
-            for n in r.segment(sg.index):
-                w.add(n, fn(r.read(n)) if n == name else r.read(n), "stream")
+    rewrite_container(src, dst, {} if name is None else {name: fn}, manifest)
 
 
 def _edits(n: int):

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from skingim.animation import Animation, Skeleton
 from skingim.cli import main
-from skingim.container import ContainerReader, ContainerWriter
+from skingim.container import ContainerReader
 
 from datasets_scripts import synthetic as S
+from tests.conftest import rewrite_container
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -53,13 +54,7 @@ def seeds(tmp_path_factory) -> dict[str, Path]:
 def rewrite(src: Path, dst: Path, name: str, fn) -> None:
     """Copy a container with member `name` (rest or segment) replaced by fn(its bytes); the CRCs and
     digests are recomputed, so only the member's content is wrong."""
-    with ContainerReader(src) as r, ContainerWriter(dst, r.manifest) as w:
-        for n in r.manifest["members"]:
-            w.add(n, fn(r.read(n)) if n == name else r.read(n))
-        for sg in r.segments:
-            w.begin_segment(sg.first, sg.frames)
-            for n in r.segment(sg.index):
-                w.add(n, fn(r.read(n)) if n == name else r.read(n), "stream")
+    rewrite_container(src, dst, {name: fn})
 
 
 def _members(path: Path) -> list[str]:

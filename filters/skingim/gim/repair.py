@@ -150,17 +150,7 @@ def locate(P: np.ndarray, tri_uv: np.ndarray):
     from scipy.spatial import cKDTree
 
     _, cand = cKDTree(tri_uv.mean(axis=1)).query(P, k=8)
-    T = tri_uv[cand]  # (p,8,3,2)
-    a = T[:, :, 0]
-    v0 = T[:, :, 1] - a
-    v1 = T[:, :, 2] - a
-    d = P[:, None] - a
-    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / den
-        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / den
-    worst = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
-    worst = np.where(np.isfinite(worst), worst, -np.inf)
+    l1, l2, worst = _barycentric(P, tri_uv[cand])  # (p,8) each
     j = np.argmax(worst, axis=1)
     r = np.arange(len(P))
     t = cand[r, j]
@@ -172,18 +162,24 @@ def locate(P: np.ndarray, tri_uv: np.ndarray):
     return t, b
 
 
-def locate_pairs(P: np.ndarray, tri_uv: np.ndarray):
-    """`locate` by testing every point against every face."""
-    a = tri_uv[None, :, 0]
-    v0 = tri_uv[None, :, 1] - a
-    v1 = tri_uv[None, :, 2] - a
+def _barycentric(P: np.ndarray, T: np.ndarray):
+    """Points P (p,2) against triangles T (p or 1, c, 3, 2) -> (l1, l2, worst) (p,c): the second and
+    third barycentric coordinates and the smallest of the three (-inf for a degenerate triangle)."""
+    a = T[..., 0, :]
+    v0 = T[..., 1, :] - a
+    v1 = T[..., 2, :] - a
     d = P[:, None] - a
     den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / den
         l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / den
     worst = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
-    worst = np.where(np.isfinite(worst), worst, -np.inf)
+    return l1, l2, np.where(np.isfinite(worst), worst, -np.inf)
+
+
+def locate_pairs(P: np.ndarray, tri_uv: np.ndarray):
+    """`locate` by testing every point against every face."""
+    l1, l2, worst = _barycentric(P, tri_uv[None])  # (p,f) each
     t = np.argmax(worst, axis=1)
     r = np.arange(len(P))
     b = np.clip(np.stack([1 - l1[r, t] - l2[r, t], l1[r, t], l2[r, t]], 1), 0, 1)

@@ -19,6 +19,23 @@ def datasets() -> Path:
     return path
 
 
+def headless_chromium(chromium: str, driver: str, window: str, script_timeout: float):
+    """A Selenium driver of headless Chromium with software WebGL2 (SwiftShader), as the player and
+    export tests run it."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = chromium
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
+              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", f"--window-size={window}",
+              "--hide-scrollbars"):
+        opts.add_argument(a)
+    drv = webdriver.Chrome(service=Service(driver), options=opts)
+    drv.set_script_timeout(script_timeout)
+    return drv
+
+
 def rewrite_container(src, dst, replace: dict, manifest: dict | None = None) -> None:
     """Copy a container with some members (rest or segment) replaced, each by the bytes given or
     by fn(its bytes) for a callable (and optionally another manifest); the checksums and digests

@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import headless_chromium
+
 ROOT = Path(__file__).resolve().parents[1]
 PLAYER = ROOT / "player"
 NODE = shutil.which("node")
@@ -396,17 +398,7 @@ def server(exports):
 
 @pytest.fixture(scope="module")
 def browser():
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
-              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=800,600",
-              "--hide-scrollbars"):
-        opts.add_argument(a)
-    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
-    drv.set_script_timeout(300)
+    drv = headless_chromium(CHROMIUM, DRIVER, "800,600", 300)
     yield drv
     drv.quit()
 

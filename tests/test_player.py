@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import rewrite_container
+from tests.conftest import headless_chromium, rewrite_container
 
 pytestmark = pytest.mark.player
 
@@ -110,17 +110,7 @@ def encoded(tmp_path_factory, datasets):
 
 @pytest.fixture(scope="module")
 def browser():
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
-              "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=960,720",
-              "--hide-scrollbars"):
-        opts.add_argument(a)
-    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
-    drv.set_script_timeout(120)
+    drv = headless_chromium(CHROMIUM, DRIVER, "960,720", 120)
     yield drv
     drv.quit()
 

@@ -93,6 +93,7 @@ def exports(tmp_path_factory, datasets):
             rep[ext] = export_prepared(prep, out / f"{name}.{ext}")
         if NODE and (MODULES / "gltfpack").is_dir():
             rep["meshopt"] = export_prepared(prep, out / f"{name}_meshopt.glb", compress="meshopt")
+            rep["draco"] = export_prepared(prep, out / f"{name}_draco.glb", compress="draco")
         files[name] = (prep, rep)
     return out, files
 
@@ -311,6 +312,25 @@ def test_materials_split_primitives_sparse_morphs_and_pivots(tmp_path):
     Y = three_positions(str(packed))
     assert Y.shape[1] >= len(rig.X)  # both primitives' vertices
     assert match_errors_pct(Z, Y, frame_diagonals(Z)).max() < 0.01
+    # the compact glb: one Draco mesh per material (the vertices its faces use), each with its rows
+    # of the morph targets, sparse on the moved rows
+    from skingim.export.pack import PackBits, write_compact_glb
+
+    compact = tmp_path / "d.glb"
+    write_compact_glb(fitted, str(compact), mesh_attributes(fitted.X, fitted.F, sf, "auto"), sf,
+                      PackBits(16, 16, 20, 14))
+    gd = _glb_json(compact)
+    prims = gd["meshes"][0]["primitives"]
+    assert [p["material"] for p in prims] == [0, 1]
+    for p in prims:  # sparse where fewer than half the primitive's rows move, else dense
+        acc = [gd["accessors"][t["POSITION"]] for t in p["targets"]]
+        rows = gd["accessors"][p["attributes"]["POSITION"]]["count"]
+        assert all(("sparse" in a) == (2 * a.get("sparse", {}).get("count", rows) < rows) for a in acc), acc
+    rep = _validate(compact)[0]
+    assert rep["errors"] == 0 and rep["warnings"] == 0, rep
+    Y = three_positions(str(compact))
+    assert Y.shape[1] >= len(rig.X)
+    assert match_errors_pct(Z, Y, frame_diagonals(Z)).max() < 0.01
 
 
 # ------------------------------------------------------------------------------------------------
@@ -330,6 +350,12 @@ def test_khronos_validator_and_reported_errors(exports):
         assert r["errors"] == 0, r
         assert {m["code"] for m in r["messages"] if m["severity"] == "warning"} <= allowed, r
         assert {"EXT_meshopt_compression", "KHR_mesh_quantization"} <= set(r["extensionsUsed"]), r
+        # the compact glb: no error, no warning; infos: the two extensions the validator does not
+        # decode, and the Draco buffer view it therefore sees unused
+        r = _validate(out / f"{name}_draco.glb")[0]
+        assert r["errors"] == 0 and r["warnings"] == 0, r
+        assert {m["code"] for m in r["messages"]} <= {"UNSUPPORTED_EXTENSION", "UNUSED_OBJECT"}, r
+        assert {"EXT_meshopt_compression", "KHR_draco_mesh_compression"} <= set(r["extensionsUsed"]), r
         for key, r in rep.items():
             assert r["bound_reached"] and r["max_error_pct"] <= BOUND, (name, key, r["max_error_pct"])
             assert len(r["frame_errors_pct"]) == FRAMES
@@ -337,6 +363,8 @@ def test_khronos_validator_and_reported_errors(exports):
         # the compressed file is smaller than the plain one, and a residual needs morph targets
         # (the plain glb stores sparse morph targets already, so the ratio is not larger)
         assert rep["meshopt"]["bytes"] < rep["glb"]["bytes"] / 2 and rep["glb"]["morph_targets"] > 0
+        # Draco's mesh coding beats gltfpack's on these meshes (horse_gallop 8 frames: ~0.7x)
+        assert rep["draco"]["bytes"] < 0.85 * rep["meshopt"]["bytes"], {k: r["bytes"] for k, r in rep.items()}
         sys.stderr.write(f"export {name}: " + json.dumps({k: (r["bytes"], round(r["max_error_pct"], 4),
                                                               r["morph_targets"]) for k, r in rep.items()})
                          + "\n")
@@ -435,7 +463,8 @@ def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, se
     base, out, files = server
     for name, (prep, rep) in files.items():
         d = frame_diagonals(prep.P)
-        for key, fname in (("glb", f"{name}.glb"), ("meshopt", f"{name}_meshopt.glb")):
+        for key, fname in (("glb", f"{name}.glb"), ("meshopt", f"{name}_meshopt.glb"),
+                           ("draco", f"{name}_draco.glb")):  # three's DRACOLoader in the page
             api = _page(browser, f"{base}/three.html?src=/files/{fname}")
             assert api["state"] == "ready", api
             info = api["info"]
@@ -444,7 +473,7 @@ def test_three_gltfloader_plays_the_export_within_the_reported_error(browser, se
             Y = _three_positions(browser, list(range(FRAMES)), info["vertices"])
             if key == "glb":  # the input's vertex order
                 err = 100 * np.linalg.norm(Y - prep.P, axis=2).max(axis=1) / d
-            else:  # gltfpack reorders and merges vertices
+            else:  # gltfpack and Draco reorder, merge or split vertices
                 err = match_errors_pct(prep.P, Y, d)
             allowed = np.asarray(rep[key]["frame_errors_pct"]) + SLACK
             assert (err <= allowed).all(), (name, key, err.max(), rep[key]["max_error_pct"])
@@ -467,6 +496,7 @@ def cesiumman(exports, datasets):
            "usdz": export_prepared(prep, out / "cesiumman.usdz")}
     if NODE and (MODULES / "gltfpack").is_dir():
         rep["meshopt"] = export_prepared(prep, out / "cesiumman_meshopt.glb", compress="meshopt")
+        rep["draco"] = export_prepared(prep, out / "cesiumman_draco.glb", compress="draco")
     return out, prep, rep
 
 
@@ -482,7 +512,7 @@ def test_cesiumman_keeps_its_material_and_texture(cesiumman):
     out, prep, rep = cesiumman
     sf = prep.surface
     assert sf is not None and len(sf.materials) == 1 and sf.images[0][0] == "image/jpeg"
-    for key in ("glb", "meshopt", "usdz"):
+    for key in ("glb", "meshopt", "draco", "usdz"):
         assert rep[key]["bound_reached"] and rep[key]["max_error_pct"] <= BOUND, (key, rep[key])
     g = _glb_json(out / "cesiumman.glb")
     (prim,) = g["meshes"][0]["primitives"]
@@ -502,6 +532,17 @@ def test_cesiumman_keeps_its_material_and_texture(cesiumman):
     assert r["errors"] == 0 and r["warnings"] <= 2, r
     gm = _glb_json(out / "cesiumman_meshopt.glb")
     assert len(gm["images"]) == 1 and gm["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]
+    r = _validate(out / "cesiumman_draco.glb")[0]
+    assert r["errors"] == 0 and r["warnings"] == 0, r
+    gd = _glb_json(out / "cesiumman_draco.glb")
+    (prim,) = gd["meshes"][0]["primitives"]  # UVs and normals in the Draco mesh, the image as it was
+    draco = prim["extensions"]["KHR_draco_mesh_compression"]
+    assert {"NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0"} <= set(draco["attributes"])
+    assert gd["materials"][prim["material"]]["name"] == sf.materials[0]["name"]
+    data = (out / "cesiumman_draco.glb").read_bytes()
+    view = gd["bufferViews"][gd["images"][0]["bufferView"]]
+    bin0 = 20 + int.from_bytes(data[12:16], "little") + 8
+    assert data[bin0 + view["byteOffset"]:][:view["byteLength"]] == sf.images[0][1]
     stage = Usd.Stage.Open(str(out / "cesiumman.usdz"))
     bound, _ = UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/Root/Mesh")).ComputeBoundMaterial()
     assert bound and bound.GetPath().name == "material0"
@@ -524,7 +565,8 @@ def test_three_plays_cesiumman_with_its_texture(browser, server, cesiumman):
     base, _, _ = server
     _, prep, rep = cesiumman
     d = frame_diagonals(prep.P)
-    for key, fname in (("glb", "cesiumman.glb"), ("meshopt", "cesiumman_meshopt.glb")):
+    for key, fname in (("glb", "cesiumman.glb"), ("meshopt", "cesiumman_meshopt.glb"),
+                       ("draco", "cesiumman_draco.glb")):
         api = _page(browser, f"{base}/three.html?src=/files/{fname}")
         assert api["state"] == "ready", api
         info = api["info"]
@@ -647,7 +689,8 @@ def test_every_frame_of_horse_gallop_and_elastic_cow(tmp_path, datasets):
         prep = prepare(clip, EncodeSettings(target_error=BOUND))
         d = frame_diagonals(prep.P)
         for fname, kw in ((f"{name}.glb", {}), (f"{name}_m.glb", {"compress": "meshopt"}),
-                          (f"{name}_q.glb", {"compress": "quantize"})):
+                          (f"{name}_q.glb", {"compress": "quantize"}),
+                          (f"{name}_d.glb", {"compress": "draco"})):
             rep = export_prepared(prep, tmp_path / fname, **kw)
             assert rep["bound_reached"]
             Y = three_positions(str(tmp_path / fname))

@@ -1,7 +1,8 @@
 // Vertex positions of a glTF/GLB export as three.js computes them (skinning + morph targets), in Node.
 // Usage: node player/tools/gltf_positions.mjs IN.glb OUT.f32 [first:stop]
 // Writes float32 (frames, n, 3) little-endian to OUT.f32 and one JSON line {vertices, frames, times}
-// on stdout. EXT_meshopt_compression is decoded by three's own MeshoptDecoder. Textures are not
+// on stdout. EXT_meshopt_compression is decoded by three's own MeshoptDecoder, KHR_draco_mesh_compression
+// by the player's Draco decoder (src/three/dracoAdapter.js: three's DRACOLoader needs Web Workers). Textures are not
 // decoded (Node has no image decoder; positions do not depend on them): each is an empty texture.
 // With several primitives (one per material) the positions of every skinned mesh are concatenated,
 // each vertex set once (primitives that share their accessors share one position attribute).
@@ -10,12 +11,14 @@ import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 import { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';
 import { framePositions } from '../src/three/gltfPositions.js';
+import { dracoAdapter } from '../src/three/dracoAdapter.js';
 
 const [input, output, range] = process.argv.slice(2);
 const data = fs.readFileSync(input);
 const buf = data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength);
 const loader = new GLTFLoader();
 loader.setMeshoptDecoder(MeshoptDecoder);
+loader.setDRACOLoader(dracoAdapter);
 loader.register(() => ({ name: 'skingim_no_images', loadTexture: () => Promise.resolve(new THREE.Texture()) }));
 await MeshoptDecoder.ready;
 loader.parse(buf, '', (gltf) => {

@@ -23,9 +23,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="output .glb, .gltf, .usda, .usdc or .usdz")
     p.add_argument("--morph-targets", type=int, default=None,
                    help="morph targets to write (default: the fewest that keep the bound)")
-    p.add_argument("--compress", choices=("none", "quantize", "meshopt"), default="none",
+    p.add_argument("--compress", choices=("none", "quantize", "meshopt", "draco"), default="none",
                    help="glTF: gltfpack with KHR_mesh_quantization (quantize) and EXT_meshopt_compression "
-                   "(meshopt); the error is measured after it")
+                   "(meshopt); draco (.glb, the smallest): the mesh in KHR_draco_mesh_compression, the "
+                   "morph targets and the animation in EXT_meshopt_compression; the error is measured "
+                   "after it, on the positions three.js computes")
     p.add_argument("--normals", choices=("auto", "compute", "none"), default="auto",
                    help="auto: the input's normals, none when it has none (viewers shade flat or compute "
                    "their own); compute: the input's, else computed from the bind mesh; none")

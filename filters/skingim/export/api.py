@@ -5,8 +5,9 @@ skinning: the skin glTF and UsdSkel play), and the rig is read back from that `.
 decoder; a `.sgim` gives its rig directly and its decoded frames are the reference. The morph
 targets are then fitted in the bind pose (`skingim.export.rig.fit_morphs`) against the reference
 frames, with as few targets as keep the bound, and the largest vertex error of every frame is
-measured on what the file stores. With compression (gltfpack) the compressed file's positions, as
-three.js computes them, are measured against the reference; if quantization pushed a frame over the
+measured on what the file stores. With compression (gltfpack, or the compact writer of
+`skingim.export.pack`) the compressed file's positions, as three.js computes them, are measured
+against the reference; if quantization pushed a frame over the
 bound the morphs are refitted to a tighter bound (up to `COMPRESS_TRIES` times).
 
 Nothing is left behind on an error: every file goes through a temporary sibling renamed at the end,
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from skingim.errors import SkingimError
+from skingim.export.pack import PACK_LADDER
 from skingim.export.rig import (
     MAX_MORPHS,
     Rig,
@@ -38,7 +40,7 @@ __all__ = ["FORMATS", "Prepared", "prepare", "export_animation", "export_prepare
            "COMPRESS_TRIES", "GLTFPACK_LADDER"]
 
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".usda": "usda", ".usdc": "usdc", ".usdz": "usdz"}
-COMPRESS_TRIES = 4  # packings with tighter morph fits (after the last rung of `GLTFPACK_LADDER`)
+COMPRESS_TRIES = 4  # packings with tighter morph fits (after the last rung of the ladder)
 # gltfpack's quantization, tried cheapest first until the packed file keeps the bound: position bits
 # (-vp; the morph targets share the position grid, so many of them add up its rounding), translation
 # and rotation bits of the joint animation (-at, -ar; rotations about the joints' pivots)
@@ -170,8 +172,10 @@ def export_animation(src, out, settings=None, *, morph_targets: int | None = Non
     out : output path; its suffix picks the format (`FORMATS`)
     settings : EncodeSettings (its `target_error`, or else its correction threshold, is the bound)
     morph_targets : morph target count (None: the fewest that keep the bound, at most `MAX_MORPHS`)
-    compress : "none", "quantize" (KHR_mesh_quantization) or "meshopt" (+ EXT_meshopt_compression);
-        glTF only
+    compress : "none", "quantize" (gltfpack: KHR_mesh_quantization), "meshopt" (gltfpack: +
+        EXT_meshopt_compression) or "draco" (`skingim.export.pack`: the mesh in
+        KHR_draco_mesh_compression, the morph targets and the animation in EXT_meshopt_compression;
+        .glb only); glTF only
     normals : "auto" (the input's normals, none when it has none), "compute" (the input's, else
         computed from the bind mesh) or "none" (`skingim.export.gltf.mesh_attributes`)
     force : write the closest file even when the bound is not reached (the report says so)
@@ -187,6 +191,23 @@ def export_animation(src, out, settings=None, *, morph_targets: int | None = Non
                            compress=compress, normals=normals, force=force)
 
 
+def _pack(compress: str, rung, rig: Rig, plain: str, out: str, prep: Prepared, normals: str) -> dict:
+    """Write one compressed file `out` at one rung of the ladder: gltfpack on the plain file
+    (quantize, meshopt), or the compact writer on the rig (draco). Returns what the report keeps:
+    the options and the bytes by content."""
+    if compress == "draco":
+        from skingim.export.gltf import mesh_attributes
+        from skingim.export.pack import write_compact_glb
+
+        attributes = mesh_attributes(rig.X, rig.F, prep.surface, normals)
+        sizes = write_compact_glb(rig, out, attributes, prep.surface, rung)
+        return {"options": rung.label(), "bytes_by_content": sizes}
+    from skingim.export.compress import gltfpack
+
+    rep = gltfpack(plain, out, compress, list(rung))
+    return {"options": " ".join(rung), "gltfpack": rep.get("data", {})}
+
+
 def _check_options(out, morph_targets, compress) -> None:
     from skingim.export.compress import COMPRESS
 
@@ -195,6 +216,8 @@ def _check_options(out, morph_targets, compress) -> None:
         raise SkingimError(f"--compress must be one of {', '.join(COMPRESS)}, got {compress!r}")
     if compress != "none" and fmt not in ("glb", "gltf"):
         raise SkingimError(f"{out}: --compress {compress} is for glTF (.glb/.gltf) only")
+    if compress == "draco" and fmt != "glb":
+        raise SkingimError(f"{out}: --compress draco writes a .glb (its streams are in the binary chunk)")
     if morph_targets is not None and not 0 <= int(morph_targets) <= 1024:
         raise SkingimError(f"--morph-targets must be within [0, 1024], got {morph_targets}")
 
@@ -202,7 +225,7 @@ def _check_options(out, morph_targets, compress) -> None:
 def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, compress: str = "none",
                     normals: str = "auto", force: bool = False) -> dict:
     """Write one export file of a `Prepared` input (see `export_animation`)."""
-    from skingim.export.compress import gltfpack, match_errors_pct, three_positions
+    from skingim.export.compress import match_errors_pct, three_positions
     from skingim.export.gltf import NORMALS, mesh_attributes
     from skingim.outputs import atomic_file, temp_file
 
@@ -227,18 +250,17 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
             with temp_file(folder, out.name, ".packed." + fmt) as packed, \
                     temp_file(folder, out.name, ".best." + fmt) as best_file:
                 goal, best, tries = target, None, 0
-                rungs = list(GLTFPACK_LADDER)
+                rungs = list(PACK_LADDER if compress == "draco" else GLTFPACK_LADDER)
                 while True:
                     # the cheapest quantization first; the error is measured on what three.js plays
-                    opts = rungs[min(tries, len(rungs) - 1)]
-                    rep = gltfpack(tmp, packed, compress, list(opts))
+                    rung = rungs[min(tries, len(rungs) - 1)]
+                    packing = _pack(compress, rung, fitted, tmp, packed, prep, normals)
                     err = match_errors_pct(P, three_positions(packed), diags)
                     tries += 1
                     ok = target is not None and err.max() <= target
                     if best is None or err.max() < best[0].max() or ok:
                         shutil.copyfile(packed, best_file)
-                        best = (err, fitted, plain_err, {"gltfpack": rep.get("data", {}),
-                                                         "options": " ".join(opts)})
+                        best = (err, fitted, plain_err, packing)
                     if target is None or err.max() <= target or tries >= COMPRESS_TRIES + len(rungs) - 1:
                         break
                     if tries >= len(rungs):
@@ -267,5 +289,5 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
         "morph_targets": fitted.n_morphs, "joints": fitted.n_joints, "vertices": len(fitted.X),
         "faces": len(fitted.F), "frames": fitted.n_frames, "fps": fitted.fps, "bytes": out.stat().st_size,
         "reference": info["reference"], "sgim_bytes": info["sgim_bytes"], "rig": info.get("rig"),
-        "seconds": time.perf_counter() - t0, **({"gltfpack": compressed} if compressed else {}),
+        "seconds": time.perf_counter() - t0, **({"packing": compressed} if compressed else {}),
     }

@@ -28,7 +28,7 @@ from skingim.errors import SkingimError
 
 __all__ = ["COMPRESS", "node_modules", "gltfpack", "three_positions", "match_errors_pct"]
 
-COMPRESS = ("none", "quantize", "meshopt")
+COMPRESS = ("none", "quantize", "meshopt", "draco")  # draco: skingim.export.pack
 PLAYER = Path(__file__).resolve().parents[3] / "player"
 
 

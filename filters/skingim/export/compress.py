@@ -26,7 +26,7 @@ import numpy as np
 
 from skingim.errors import SkingimError
 
-__all__ = ["COMPRESS", "node_modules", "gltfpack", "three_positions", "match_errors_pct"]
+__all__ = ["COMPRESS", "node_modules", "node_executable", "gltfpack", "three_positions", "match_errors_pct"]
 
 COMPRESS = ("none", "quantize", "meshopt", "draco")  # draco: skingim.export.pack
 PLAYER = Path(__file__).resolve().parents[3] / "player"
@@ -42,7 +42,7 @@ def node_modules() -> Path:
     return p
 
 
-def _node() -> str:
+def node_executable() -> str:
     node = shutil.which("node")
     if node is None:
         raise SkingimError("node not found on PATH (Debian package nodejs): gltfpack runs on it")
@@ -55,7 +55,7 @@ def gltfpack(src: str, dst: str, mode: str, extra: list | None = None) -> dict:
     if mode not in ("quantize", "meshopt"):
         raise SkingimError(f"compression must be one of {', '.join(COMPRESS)}, got {mode!r}")
     cli = node_modules() / "gltfpack" / "cli.js"
-    args = [_node(), str(cli), "-i", src, "-o", dst, "-af", "0", "-kn"]
+    args = [node_executable(), str(cli), "-i", src, "-o", dst, "-af", "0", "-kn"]
     if mode == "meshopt":
         args += ["-cc", "-ce", "ext"]
     report = dst + ".report.json"
@@ -79,7 +79,7 @@ def three_positions(path: str, frames: tuple[int, int] | None = None) -> np.ndar
     node_modules()
     out = path + ".positions.f32"
     try:
-        args = [_node(), str(tool), path, out] + ([f"{frames[0]}:{frames[1]}"] if frames else [])
+        args = [node_executable(), str(tool), path, out] + ([f"{frames[0]}:{frames[1]}"] if frames else [])
         run = subprocess.run(args, capture_output=True, text=True, timeout=1800)
         if run.returncode != 0:
             raise SkingimError(f"{path}: three.js could not load it ({run.stderr.strip()[-300:]})")

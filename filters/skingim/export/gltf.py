@@ -25,7 +25,7 @@ from skingim.errors import SkingimError
 from skingim.export.rig import Rig, is_rotation, quantize_weights, quats_from_matrices
 
 __all__ = ["surface_of", "face_groups", "mesh_attributes", "joint_pivots", "NORMALS", "vertex_normals",
-           "gltf_document", "write_gltf", "MAX_GLTF_VERTICES"]
+           "gltf_document", "write_gltf", "MAX_GLTF_VERTICES", "Blob", "add_materials"]
 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -133,7 +133,7 @@ def joint_pivots(rig: Rig) -> np.ndarray:
     return c
 
 
-class _Blob:
+class Blob:
     """The binary buffer and its views/accessors, 4-byte aligned."""
 
     def __init__(self, g):
@@ -229,7 +229,7 @@ def gltf_document(rig: Rig, attributes: dict | None = None, surface=None):
         raise SkingimError(f"glTF export: {b} joints, more than JOINTS_0 (unsigned short) can index")
     attributes = attributes or mesh_attributes(rig.X, rig.F)
     g = GLTF2(asset=Asset(version="2.0", generator="skingim export"))
-    blob = _Blob(g)
+    blob = Blob(g)
     attrs = Attributes()
     attrs.POSITION = blob.add(attributes["POSITION"].astype(np.float32), FLOAT, "VEC3", ARRAY_BUFFER, True)
     if "NORMAL" in attributes:
@@ -258,7 +258,7 @@ def gltf_document(rig: Rig, attributes: dict | None = None, surface=None):
         if m:
             prim.targets = [dict(t) for t in targets]
         prims.append(prim)
-    _materials(g, blob, surface_of(surface))
+    add_materials(g, blob, surface_of(surface))
     mesh = Mesh(name=rig.name or "skingim", primitives=prims)
     if m:
         w0 = rig.rest_coefs if rig.rest_coefs is not None else np.zeros(m)
@@ -334,7 +334,7 @@ def gltf_document(rig: Rig, attributes: dict | None = None, surface=None):
     return g
 
 
-def _materials(g, blob: _Blob, sf) -> None:
+def add_materials(g, blob: Blob, sf) -> None:
     """The surface's materials, textures, samplers and images into the document (images as buffer
     views of the binary buffer, with their MIME type); the extensions they name go in extensionsUsed."""
     if sf is None or not sf.materials:

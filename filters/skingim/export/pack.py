@@ -244,7 +244,7 @@ class _Doc:
         """Run the meshopt encoder on every stream and place the results in buffer 0."""
         if not self.streams:
             return
-        from skingim.export.compress import PLAYER, _node, node_modules
+        from skingim.export.compress import PLAYER, node_executable, node_modules
 
         node_modules()
         with tempfile.TemporaryDirectory(prefix=".skingim-meshopt-") as tmp:
@@ -259,7 +259,7 @@ class _Doc:
                 json.dump(jobs, fh)
             with open(paths[1], "wb") as fh:
                 fh.write(src)
-            run = subprocess.run([_node(), str(PLAYER / "tools" / "meshopt_encode.mjs"), *paths],
+            run = subprocess.run([node_executable(), str(PLAYER / "tools" / "meshopt_encode.mjs"), *paths],
                                  capture_output=True, text=True, timeout=600)
             if run.returncode != 0:
                 raise SkingimError(f"meshopt encoder failed: {run.stderr.strip()[-300:]}")
@@ -412,11 +412,11 @@ def _surface_json(doc: _Doc, surface) -> None:
         return
     from pygltflib import GLTF2
 
-    from skingim.export.gltf import _Blob, _materials
+    from skingim.export.gltf import Blob, add_materials
 
     g = GLTF2()
-    blob = _Blob(g)
-    _materials(g, blob, sf)
+    blob = Blob(g)
+    add_materials(g, blob, sf)
     d = json.loads(g.gltf_to_json())
     for key in ("materials", "textures", "samplers"):
         if d.get(key):

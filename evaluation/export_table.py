@@ -4,12 +4,12 @@
         [--screenshot results/export_three.png]
 
 Per dataset: the bound asked, the largest vertex error the files reach (percent of each frame's bbox
-diagonal; the meshopt glb measured on the positions three.js computes from it, the usdc on
-UsdSkel's baked points), the morph targets, the bytes of the plain glb, the glb packed by gltfpack
-with EXT_meshopt_compression, the usdc, the `.sgim` of `skingim encode --target-error BOUND` and,
-for scale, Draco on every frame at the fewest quantization bits that keep the same bound. The
-screenshot is the meshopt glb of horse_gallop playing in player/three.html (three.js, headless
-Chromium).
+diagonal; the meshopt and draco glbs measured on the positions three.js computes from them, the
+usdc on UsdSkel's baked points), the morph targets, the bytes of the plain glb, the glb packed by
+gltfpack with EXT_meshopt_compression, the compact glb of `--compress draco`, the usdc, the `.sgim`
+of `skingim encode --target-error BOUND` and, for scale, Draco on every frame at the fewest
+quantization bits that keep the same bound. The screenshot is the draco glb of horse_gallop playing
+in player/three.html (three.js with its DRACOLoader and meshopt decoder, headless Chromium).
 """
 
 from __future__ import annotations
@@ -135,11 +135,13 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
     # force: a bound not reached is a row of the table too (its column says so)
     plain = export_prepared(prep, folder / f"{name}.glb", force=True)
     packed = export_prepared(prep, folder / f"{name}_meshopt.glb", compress="meshopt", force=True)
+    compact = export_prepared(prep, folder / f"{name}_draco.glb", compress="draco", force=True)
     usd = export_prepared(prep, folder / f"{name}.usdc", force=True)
     # the reported errors checked by the players' own evaluation
     e_three = match_errors_pct(P, three_positions(str(folder / f"{name}_meshopt.glb")), d).max()
+    e_draco = match_errors_pct(P, three_positions(str(folder / f"{name}_draco.glb")), d).max()
     e_usd = (100 * np.linalg.norm(usd_positions(str(folder / f"{name}.usdc")) - P, axis=2).max(1) / d).max()
-    report = validate([folder / f"{name}.glb", folder / f"{name}_meshopt.glb"])
+    report = validate([folder / f"{name}{kind}.glb" for kind in ("", "_meshopt", "_draco")])
     anim = load_animation(path)
     sgim = folder / f"{name}.sgim"
     enc = encode_animation(anim, sgim, settings)  # the encoder's defaults at the same bound
@@ -148,11 +150,15 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
         "max_error_glb_pct": plain["max_error_pct"], "max_error_meshopt_pct": packed["max_error_pct"],
         "max_error_meshopt_three_pct": float(e_three), "max_error_usdc_pct": plain["max_error_pct"],
         "max_error_usdc_usdskel_pct": float(e_usd),
-        "bound_reached": bool(plain["bound_reached"] and packed["bound_reached"] and usd["bound_reached"]),
+        "max_error_draco_three_pct": float(e_draco), "draco_morph_targets": compact["morph_targets"],
+        "bound_reached": bool(plain["bound_reached"] and packed["bound_reached"] and usd["bound_reached"]
+                              and compact["bound_reached"]),
         "glb_bytes": plain["bytes"], "glb_meshopt_bytes": packed["bytes"], "usdc_bytes": usd["bytes"],
+        "glb_draco_bytes": compact["bytes"], "draco_options": compact.get("packing", {}).get("options"),
+        "draco_bytes_by_content": compact.get("packing", {}).get("bytes_by_content", {}),
         "sgim_bytes": int(enc["bytes_total"]), "sgim_rest_domain": enc["rest_domain"],
-        "gltfpack_buffers": packed.get("gltfpack", {}).get("gltfpack", {}),
-        "gltfpack_options": packed.get("gltfpack", {}).get("options"),
+        "gltfpack_buffers": packed.get("packing", {}).get("gltfpack", {}),
+        "gltfpack_options": packed.get("packing", {}).get("options"),
         "meshopt_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}_meshopt.glb"),
         "glb_bytes_by_kind": glb_bytes_by_kind(folder / f"{name}.glb"),
         "draco": draco_at_bound(P, anim.F, bound), "seconds": time.perf_counter() - t0,
@@ -160,6 +166,7 @@ def measure(name: str, path: Path, bound: float, folder: Path) -> dict:
                       | {"codes": sorted({m["code"] for m in r["messages"]})} for r in report],
     })
     row["meshopt_vs_sgim"] = row["glb_meshopt_bytes"] / row["sgim_bytes"]
+    row["draco_vs_sgim"] = row["glb_draco_bytes"] / row["sgim_bytes"]
     return row
 
 
@@ -240,36 +247,44 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         "values evaluated); *meshopt* is the glb packed by gltfpack (KHR_mesh_quantization + "
         "EXT_meshopt_compression), its error measured on the positions three.js computes from it "
         "(skinning and morph targets, `SkinnedMesh.getVertexPosition`), vertices matched after gltfpack's "
-        "reordering; *usdc* is checked on UsdSkel's own baked points. The meshopt glb is the first of "
-        "gltfpack's quantizations (`GLTFPACK_LADDER`, cheapest first) whose three.js positions keep the "
+        "reordering; *draco* is `--compress draco` (`skingim.export.pack`: the mesh in "
+        "KHR_draco_mesh_compression, morph targets and animation in EXT_meshopt_compression by "
+        "meshoptimizer's encoder), measured the same way, three.js decoding its Draco mesh; *usdc* is "
+        "checked on UsdSkel's own baked points. The meshopt and draco glbs are the first of their "
+        "quantizations (`GLTFPACK_LADDER`, `PACK_LADDER`, cheapest first) whose three.js positions keep the "
         "bound. Normals are written when the input has them (`--normals auto`; the vertex caches have "
         "none, CesiumMan has). *.sgim* is `skingim encode "
         "--target-error` with the encoder's defaults (CesiumMan: with its JPEG, as the glb); Draco is "
         "every frame coded alone at the fewest quantization bits that keep the bound.",
         "",
         "| data | frames x vertices | bound % | reached "
-        "| max error % glb / meshopt (three.js) / usdc (UsdSkel) | joints | morph targets | glb bytes "
-        "| glb meshopt bytes | usdc bytes | .sgim bytes "
-        "| meshopt / .sgim | Draco per frame bytes (bits) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| max error % glb / meshopt, draco (three.js) / usdc (UsdSkel) | joints | morph targets "
+        "| glb bytes "
+        "| glb meshopt bytes | glb draco bytes | usdc bytes | .sgim bytes "
+        "| meshopt / .sgim | draco / .sgim | Draco per frame bytes (bits) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         dr = r["draco"]
         lines.append(
             f"| {r['data']} | {r['frames']} x {r['vertices']} | {r['bound_pct']:g} | "
             f"{'yes' if r['bound_reached'] else 'no'} | "
-            f"{r['max_error_glb_pct']:.3f} / {r['max_error_meshopt_three_pct']:.3f} / "
+            f"{r['max_error_glb_pct']:.3f} / {r['max_error_meshopt_three_pct']:.3f}, "
+            f"{_opt(r, 'max_error_draco_three_pct', '.3f')} / "
             f"{r['max_error_usdc_usdskel_pct']:.3f} | {r['joints']} | {r['morph_targets']} | "
-            f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "
-            f"{r['meshopt_vs_sgim']:.2f}x | "
+            f"{r['glb_bytes']:,} | {r['glb_meshopt_bytes']:,} | {_opt(r, 'glb_draco_bytes', ',')} | "
+            f"{r['usdc_bytes']:,} | {r['sgim_bytes']:,} | "
+            f"{r['meshopt_vs_sgim']:.2f}x | {_opt(r, 'draco_vs_sgim', '.2f')}x | "
             + (f"{dr['bytes']:,} ({dr['bits']})" if dr["bytes"] else
                "n/a (Draco splits vertices)" if dr.get("note") else "not reached") + " |")
-    lines += ["", "Khronos glTF-Validator (errors / warnings on the glb; the meshopt glb with its codes):",
-              ""]
+    lines += ["", "Khronos glTF-Validator (errors / warnings on the glb; the meshopt and draco glbs with "
+              "their codes):", ""]
     for r in rows:
-        a, b = r["validator"]
+        a, b, *c = r["validator"]
         lines.append(f"* {r['data']}: glb {a['errors']} / {a['warnings']}; meshopt {b['errors']} / "
-                     f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})")
+                     f"{b['warnings']} ({', '.join(b['codes']) or 'no messages'})"
+                     + "".join(f"; draco {x['errors']} / {x['warnings']} ({', '.join(x['codes'])})"
+                               for x in c))
     kinds = ["json", "position + morph targets", "normal", "texcoord", "joints", "weights", "indices",
              "inverse binds", "animation translation", "animation rotation", "animation scale",
              "animation weights", "animation times", "images"]
@@ -287,11 +302,29 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         b = r.get("meshopt_bytes_by_kind", {})
         lines.append(f"| {r['data']} | `{r.get('gltfpack_options') or ''}` | "
                      + " | ".join(f"{b.get(k, 0):,}" for k in kinds) + " |")
+    dkinds = ["json", "draco mesh", "morph targets", "inverse binds", "animation translation",
+              "animation rotation", "animation weights", "animation times", "images"]
+    drows = [r for r in rows if r.get("draco_bytes_by_content")]
+    dkinds = [k for k in dkinds if any(k in r["draco_bytes_by_content"] for r in drows)]
+    if drows:
+        lines += ["", "Where the draco glb's bytes go (the mesh's Draco stream: connectivity, positions, "
+                  "joints, weights and the surface attributes; the rest as stored, meshopt-compressed "
+                  "but the times and images):", "",
+                  "| data | options | " + " | ".join(dkinds) + " |", "|---|---|" + "---|" * len(dkinds)]
+        for r in drows:
+            b = r["draco_bytes_by_content"]
+            lines.append(f"| {r['data']} | `{r.get('draco_options') or ''}` | "
+                         + " | ".join(f"{b.get(k, 0):,}" for k in dkinds) + " |")
     if png:
-        lines += ["", f"![the meshopt glb of horse_gallop in three.js]({png})", "",
-                  f"`{png}`: the meshopt glb of horse_gallop, frame 10, in player/three.html (three.js "
-                  "GLTFLoader with its meshopt decoder, headless Chromium, software WebGL)."]
+        lines += ["", f"![the draco glb of horse_gallop in three.js]({png})", "",
+                  f"`{png}`: the draco glb of horse_gallop, frame 10, in player/three.html (three.js "
+                  "GLTFLoader with its DRACOLoader and meshopt decoder, headless Chromium, software WebGL)."]
     out.write_text("\n".join(lines) + "\n")
+
+
+def _opt(r: dict, key: str, fmt: str) -> str:
+    """A row's value in a format, or "-" for a row measured before the column existed."""
+    return "-" if r.get(key) is None else format(r[key], fmt)
 
 
 def main(argv=None) -> int:
@@ -322,7 +355,7 @@ def main(argv=None) -> int:
                 fh.flush()
                 rows.append(row)
             if args.screenshot and "horse_gallop" in args.datasets:
-                screenshot(Path(tmp) / "horse_gallop_meshopt.glb", Path(args.screenshot))
+                screenshot(Path(tmp) / "horse_gallop_draco.glb", Path(args.screenshot))
                 png = os.path.relpath(args.screenshot, Path(args.out).parent)
     if not args.rows:
         os.replace(str(rows_file) + ".part", rows_file)

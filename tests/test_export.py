@@ -253,6 +253,14 @@ def test_scaled_joints_are_written_as_two_nodes(tmp_path):
     assert np.abs(Y - Z).max() < 1e-5 * np.ptp(Z, axis=1).max()
     rep = _validate(tmp_path / "s.glb")[0]
     assert rep["errors"] == 0 and rep["warnings"] == 0, rep
+    # the compact glb keeps one node a joint: it refuses such a rig, nothing written
+    from skingim.errors import SkingimError
+    from skingim.export.gltf import mesh_attributes
+    from skingim.export.pack import write_compact_glb
+
+    with pytest.raises(SkingimError, match="scales or shears"):
+        write_compact_glb(st, str(tmp_path / "d.glb"), mesh_attributes(st.X, st.F))
+    assert not (tmp_path / "d.glb").exists()
 
 
 def _two_materials(rig):
@@ -656,6 +664,9 @@ def test_bad_inputs_one_line_nothing_left(tmp_path, datasets):
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.fbx"), "x.fbx", "format")
     # compression is for glTF
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.usdc", "--compress", "meshopt"), "glTF")
+    # the compact packing is a binary glb
+    _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "x.gltf", "--compress", "draco"),
+                     "x.gltf", ".glb")
     # an existing output without --force
     (tmp_path / "keep.glb").write_bytes(b"mine")
     _one_line_exit_2(_skingim("export", clip, "-o", tmp_path / "keep.glb"), "exists")

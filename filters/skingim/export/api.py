@@ -251,18 +251,31 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
                     temp_file(folder, out.name, ".best." + fmt) as best_file:
                 goal, best, tries = target, None, 0
                 rungs = list(PACK_LADDER if compress == "draco" else GLTFPACK_LADDER)
+
+                def attempt(rig, rig_err, rung) -> np.ndarray:
+                    """Pack, measure on what three.js plays, keep the best file; the errors."""
+                    nonlocal best
+                    packing = _pack(compress, rung, rig, tmp, packed, prep, normals)
+                    e = match_errors_pct(P, three_positions(packed), diags)
+                    if best is None or e.max() < best[0].max() or (target is not None and e.max() <= target):
+                        shutil.copyfile(packed, best_file)
+                        best = (e, rig, rig_err, packing)
+                    return e
+
                 while True:
                     # the cheapest quantization first; the error is measured on what three.js plays
                     rung = rungs[min(tries, len(rungs) - 1)]
-                    packing = _pack(compress, rung, fitted, tmp, packed, prep, normals)
-                    err = match_errors_pct(P, three_positions(packed), diags)
+                    err = attempt(fitted, plain_err, rung)
                     tries += 1
-                    ok = target is not None and err.max() <= target
-                    if best is None or err.max() < best[0].max() or ok:
-                        shutil.copyfile(packed, best_file)
-                        best = (err, fitted, plain_err, packing)
                     if target is None or err.max() <= target or tries >= COMPRESS_TRIES + len(rungs) - 1:
                         break
+                    if compress == "draco" and tries < len(rungs) and morph_targets is None:
+                        # the compact glb grows fast with its bits: first a fit tighter by this
+                        # rung's quantization share, at the same rung
+                        share = err.max() - plain_err.max()
+                        tight = prep.fit(max(target - 1.25 * share, 0.25 * target), None)
+                        if attempt(*tight, rung).max() <= target:
+                            break
                     if tries >= len(rungs):
                         if morph_targets is not None or fitted.n_morphs >= MAX_MORPHS:
                             break

@@ -19,10 +19,10 @@ Layout of the file:
   vertex's influences by weight, largest first, an unused slot joint 0 with weight 0: Draco predicts
   them best so). Draco numbers the vertices in its own traversal; the morph targets follow that
   numbering (`draco_primitive` recovers it from the decoded mesh);
-* morph targets: float32 VEC3, as sparse accessors on the rows any target moves (their indices once,
-  shared by every target) or densely when more than half the rows move; the values through the
-  exponential filter at ``morph_bits`` mantissa bits, one exponent per component (absolute
-  precision, as a quantization grid);
+* morph targets: integers (KHR_mesh_quantization; bytes for a target within +-127 steps, else
+  shorts) on the Draco position grid (or 2^-f of its step, ``morph_fine`` f), as sparse accessors
+  on the rows any target moves (their indices once, shared by every target) or densely when more
+  than half the rows move; the mesh is stored in units of the grid step (`mesh_scale`);
 * the animation: one key a frame (t = k / fps, LINEAR, the times uncompressed); rotations as
   normalized shorts through the quaternion filter at ``rotation_bits``; translations (the pivots'
   trajectories, `skingim.export.gltf.joint_pivots`) float32 through the exponential filter at
@@ -56,29 +56,30 @@ DRACO_LEVEL = 10  # DracoPy compression level (Edgebreaker, its best prediction)
 NORMAL_BITS, UV_BITS = 8, 12  # gltfpack's defaults for normals and texture coordinates
 JOINTS_ID, WEIGHTS_ID, RANK_ID, EXTRA_UV_ID = 1, 2, 3, 4  # Draco unique ids of the generic attributes
 DRACO_EXT, MESHOPT_EXT = "KHR_draco_mesh_compression", "EXT_meshopt_compression"
-QUANTIZATION_EXT = "KHR_mesh_quantization"  # the morph targets as normalized shorts
+QUANTIZATION_EXT = "KHR_mesh_quantization"  # the morph targets as integers
 
 
 @dataclasses.dataclass(frozen=True)
 class PackBits:
     """The quantization of a compact glb: Draco position bits, the quaternion filter's bits, the
-    exponential filter's mantissa bits for translations and for morph targets."""
+    exponential filter's mantissa bits for translations, and how many bits finer than the position
+    grid the morph targets' grid is (0: the same grid, as gltfpack puts them on its position grid)."""
 
     position: int = 11
     rotation: int = 12
     translation: int = 16
-    morph: int = 12
+    morph_fine: int = 0
 
     def label(self) -> str:
         return (f"draco -qp {self.position}, meshopt -ar {self.rotation} -at {self.translation} "
-                f"-am {self.morph}")
+                f"-am {self.morph_fine}")
 
 
 # tried cheapest first until three.js's positions of the file keep the bound (skingim.export.api)
 # (the position bits first: they cost the most and take the largest share of the error)
-PACK_LADDER = tuple(PackBits(p, r, t, m) for p, r, t, m in (
-    (10, 9, 12, 6), (11, 9, 12, 6), (11, 10, 13, 8), (12, 10, 14, 8), (12, 12, 16, 10), (14, 12, 16, 12),
-    (16, 14, 20, 14)))
+PACK_LADDER = tuple(PackBits(p, r, t, f) for p, r, t, f in (
+    (10, 9, 12, 0), (11, 9, 12, 0), (11, 10, 13, 0), (12, 10, 14, 0), (12, 12, 16, 0), (12, 12, 16, 1),
+    (14, 12, 16, 1), (16, 14, 20, 2)))
 
 
 def _f32(x) -> float:
@@ -293,39 +294,50 @@ class _Doc:
                 + struct.pack("<I4s", len(self.bin), b"BIN\x00") + bytes(self.bin))
 
 
-def mesh_scale(rig: Rig, bits: int) -> tuple[float, float]:
-    """(s, step): the mesh is stored in units of s (positions X / s, the inverse bind matrices scale
-    by s) so that the morph targets are normalized shorts q / 32767 on a grid of `step` (bind units):
-    q = round(d / step) within +-(2^(bits-1) - 1). (1, 0) without morph targets."""
+def mesh_scale(rig: Rig, bits: PackBits) -> tuple[float, float]:
+    """(s, step): the morph targets' grid step (bind units), the Draco position step of the rig's
+    box or 2^-morph_fine of it (coarser only where a target would exceed a short), and the unit the
+    mesh is stored in, s = step (positions X / s, the inverse bind matrices scale by s): a target is
+    integers, q steps. (1, 0) without morph targets."""
     top = float(np.abs(rig.morphs).max()) if rig.n_morphs else 0.0
     if top <= 0:
         return 1.0, 0.0
-    step = top / ((1 << (int(bits) - 1)) - 1)
-    return 32767.0 * step, step
+    size = float(np.ptp(rig.X, axis=0).max()) or 1.0
+    step = max(size / ((1 << int(bits.position)) - 1) / (1 << int(bits.morph_fine)), top / 32767.0)
+    return step, step
 
 
 def _targets(doc: _Doc, morphs: np.ndarray, step: float) -> list:
     """Accessors of one primitive's morph targets (m,n,3) on the grid `step` (`mesh_scale`):
-    [{"POSITION": accessor}] per target, normalized shorts."""
+    [{"POSITION": accessor}] per target, integers (KHR_mesh_quantization): bytes for a target within
+    +-127 steps, else shorts (as gltfpack stores its targets)."""
     m, n = morphs.shape[:2]
     if m == 0:
         return []
     q = np.rint(np.asarray(morphs, dtype=np.float64) / step).astype(np.int16)
     rows = np.flatnonzero(np.abs(q).max(axis=(0, 2)) > 0)
     lo, hi = q.min(axis=1).tolist(), q.max(axis=1).tolist()  # (m,3) stored integers; zeros count when sparse
-    common = dict(componentType=SHORT, normalized=True, count=n, type="VEC3")
+    small = np.abs(q).max(axis=(1, 2)) <= 127
+    out = [None] * m
     if 2 * len(rows) >= n or len(rows) == 0:
-        padded = np.zeros((m * n, 4), dtype=np.int16)
-        padded[:, :3] = q.reshape(-1, 3)
-        view = doc.meshopt(padded, m * n, 8, "morph targets", byte_stride=8)
-        return [{"POSITION": doc.accessor(bufferView=view, byteOffset=t * n * 8, min=lo[t], max=hi[t],
-                                          **common)} for t in range(m)]
+        for is_byte, ct, dt, size in ((True, BYTE, np.int8, 4), (False, SHORT, np.int16, 8)):
+            ts = np.flatnonzero(small == is_byte)
+            if not len(ts):
+                continue
+            padded = np.zeros((len(ts) * n, 4), dtype=dt)  # a row padded to 4 components
+            padded[:, :3] = q[ts].reshape(-1, 3)
+            view = doc.meshopt(padded, len(ts) * n, size, "morph targets", byte_stride=size)
+            for r, t in enumerate(ts):
+                out[t] = {"POSITION": doc.accessor(bufferView=view, byteOffset=int(r * n * size),
+                                                   componentType=ct, count=n, type="VEC3", min=lo[t],
+                                                   max=hi[t])}
+        return out
     iv = doc.meshopt(rows.astype(np.uint32), len(rows), 4, "morph targets")
     values = q[:, rows].reshape(-1)  # 3 shorts a row, target after target; coded two rows an element
     values = np.concatenate([values, np.zeros((-len(values)) % 6, dtype=np.int16)])
     vv = doc.meshopt(values, len(values) // 6, 12, "morph targets")
     return [{"POSITION": doc.accessor(
-        min=lo[t], max=hi[t], **common,
+        componentType=SHORT, count=n, type="VEC3", min=lo[t], max=hi[t],
         sparse={"count": int(len(rows)), "indices": {"bufferView": iv, "componentType": UINT},
                 "values": {"bufferView": vv, "byteOffset": int(t * len(rows) * 6)}})} for t in range(m)]
 
@@ -443,7 +455,7 @@ def write_compact_glb(rig: Rig, path: str, attributes: dict, surface=None,
     if n == 0 or len(rig.F) == 0:
         raise SkingimError("glTF export: the mesh has no vertices or no faces")
     doc = _Doc()
-    scale, step = mesh_scale(rig, bits.morph)
+    scale, step = mesh_scale(rig, bits)
     prims = _primitives(doc, rig, attributes, surface, bits, scale, step)
     joint_nodes, animations, ibm = _animation(doc, rig, bits, scale)
     mesh = {"name": rig.name or "skingim", "primitives": prims}

@@ -225,7 +225,6 @@ def _check_options(out, morph_targets, compress) -> None:
 def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, compress: str = "none",
                     normals: str = "auto", force: bool = False) -> dict:
     """Write one export file of a `Prepared` input (see `export_animation`)."""
-    from skingim.export.compress import match_errors_pct, three_positions
     from skingim.export.gltf import NORMALS, mesh_attributes
     from skingim.outputs import atomic_file, temp_file
 
@@ -241,53 +240,16 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
     out = Path(out)
     folder = out.parent if str(out.parent) else Path(".")
     compressed = None
+
     def write(rig: Rig, path) -> None:
         _write_plain(rig, fmt, path, mesh_attributes(rig.X, rig.F, prep.surface, normals), prep.surface)
 
     with temp_file(folder, out.name, "." + fmt) as tmp:
         write(fitted, tmp)
         if compress != "none":
-            with temp_file(folder, out.name, ".packed." + fmt) as packed, \
-                    temp_file(folder, out.name, ".best." + fmt) as best_file:
-                goal, best, tries = target, None, 0
-                rungs = list(PACK_LADDER if compress == "draco" else GLTFPACK_LADDER)
-
-                def attempt(rig, rig_err, rung) -> np.ndarray:
-                    """Pack, measure on what three.js plays, keep the best file; the errors."""
-                    nonlocal best
-                    packing = _pack(compress, rung, rig, tmp, packed, prep, normals)
-                    e = match_errors_pct(P, three_positions(packed), diags)
-                    if best is None or e.max() < best[0].max() or (target is not None and e.max() <= target):
-                        shutil.copyfile(packed, best_file)
-                        best = (e, rig, rig_err, packing)
-                    return e
-
-                while True:
-                    # the cheapest quantization first; the error is measured on what three.js plays
-                    rung = rungs[min(tries, len(rungs) - 1)]
-                    err = attempt(fitted, plain_err, rung)
-                    tries += 1
-                    if target is None or err.max() <= target or tries >= COMPRESS_TRIES + len(rungs) - 1:
-                        break
-                    if compress == "draco" and tries < len(rungs) and morph_targets is None:
-                        # the compact glb grows fast with its bits: first a fit tighter by this
-                        # rung's quantization share, at the same rung
-                        share = err.max() - plain_err.max()
-                        tight = prep.fit(max(target - 1.25 * share, 0.25 * target), None)
-                        if attempt(*tight, rung).max() <= target:
-                            break
-                    if tries >= len(rungs):
-                        if morph_targets is not None or fitted.n_morphs >= MAX_MORPHS:
-                            break
-                        # quantization's share: fit the morphs that much tighter and pack again
-                        goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
-                        fitted, plain_err = prep.fit(goal, None)
-                        write(fitted, tmp)
-                err, fitted, plain_err, compressed = best
-                compressed["tries"] = tries
-                reached = target is None or err.max() <= target
-                if reached or force:
-                    shutil.copyfile(best_file, tmp)
+            err, fitted, plain_err, compressed = _search_packing(
+                prep, compress, fitted, plain_err, out, tmp, write, morph_targets=morph_targets,
+                normals=normals, force=force, diags=diags)
         reached = bool(err.max() <= target) if target is not None else True
         if not reached and not force:
             raise SkingimError(f"{src}: the export reaches {err.max():.4g} % (frame {int(err.argmax())}) "
@@ -304,3 +266,62 @@ def export_prepared(prep: Prepared, out, *, morph_targets: int | None = None, co
         "reference": info["reference"], "sgim_bytes": info["sgim_bytes"], "rig": info.get("rig"),
         "seconds": time.perf_counter() - t0, **({"packing": compressed} if compressed else {}),
     }
+
+
+def _search_packing(prep: Prepared, compress: str, fitted: Rig, plain_err, out: Path, tmp: str, write, *,
+                    morph_targets, normals: str, force: bool, diags) -> tuple:
+    """Pack the plain export `tmp` of `out` (written from `fitted`) up the ladder, cheapest first, the error
+    measured on what three.js plays; keep the smallest file that keeps the bound (else the closest),
+    copied over `tmp` when it keeps the bound or `force`. Returns (errors, rig, its plain errors,
+    the report's packing entry)."""
+    from skingim.export.compress import match_errors_pct, three_positions
+    from skingim.outputs import temp_file
+
+    P, target, fmt, folder = prep.P, prep.target, output_format(out), Path(tmp).parent
+    with temp_file(folder, out.name, ".packed." + fmt) as packed, \
+            temp_file(folder, out.name, ".best." + fmt) as best_file:
+        goal, best, tries, packings = target, None, 0, 0
+        rungs = list(PACK_LADDER if compress == "draco" else GLTFPACK_LADDER)
+
+        def attempt(rig, rig_err, rung) -> np.ndarray:
+            """Pack and measure; keep the file when it is the best so far. This file's errors."""
+            nonlocal best, packings
+            packings += 1
+            packing = _pack(compress, rung, rig, tmp, packed, prep, normals)
+            e = match_errors_pct(P, three_positions(packed), diags)
+            keeps = target is not None and e.max() <= target
+            size = os.path.getsize(packed)
+            if best is None or (keeps and (not best[4] or size < best[5])) or \
+                    (not keeps and not best[4] and e.max() < best[0].max()):
+                shutil.copyfile(packed, best_file)
+                best = (e, rig, rig_err, packing, keeps, size)
+            return e
+
+        stop = None
+        while True:
+            rung = rungs[min(tries, len(rungs) - 1)]
+            err = attempt(fitted, plain_err, rung)
+            tries += 1
+            if target is None or err.max() <= target or tries == stop or \
+                    tries >= COMPRESS_TRIES + len(rungs) - 1:
+                break
+            if compress == "draco" and stop is None and tries < len(rungs) and morph_targets is None:
+                # the compact glb grows fast with its bits: the same rung with morphs fitted tighter
+                # by its quantization share; when that keeps the bound, one rung more with the first
+                # fit, and the smaller file of the two
+                share = err.max() - plain_err.max()
+                tight = prep.fit(max(target - 1.25 * share, 0.25 * target), None)
+                if attempt(*tight, rung).max() <= target:
+                    stop = tries + 1
+            if tries >= len(rungs):
+                if morph_targets is not None or fitted.n_morphs >= MAX_MORPHS:
+                    break
+                # quantization's share: fit the morphs that much tighter and pack again
+                goal = max(goal - 1.25 * (err.max() - plain_err.max()), 0.25 * goal)
+                fitted, plain_err = prep.fit(goal, None)
+                write(fitted, tmp)
+        err, fitted, plain_err, compressed = best[:4]
+        compressed["tries"] = packings
+        if target is None or err.max() <= target or force:
+            shutil.copyfile(best_file, tmp)
+    return err, fitted, plain_err, compressed

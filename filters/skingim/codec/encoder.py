@@ -90,8 +90,75 @@ def encode_animation(anim: Animation, out_path, settings: EncodeSettings | None 
     report = progress or null_progress
     _check_output(Path(out_path))
     check_animation(anim)  # the checks of every entry point; messages name anim.source
-    return _pipeline(anim, Path(out_path), s, report, decompose_params, lambda per: frame_blocks(anim.P, per),
-                     _fps(anim), anim.n_frames)
+    return _encode(anim, Path(out_path), s, report, decompose_params, lambda per: frame_blocks(anim.P, per),
+                   _fps(anim), anim.n_frames)
+
+
+def _encode(anim: Animation, out_path: Path, s: EncodeSettings, report, decompose_params, blocks,
+            fps: float, k_total: int | None, open_ended: bool = False) -> dict:
+    """`_pipeline`, with the bone count searched first when it is automatic (``bones`` None) and
+    the encoder decomposes (no skeleton given or in the input, no `decompose_params`)."""
+    if s.bones is not None or decompose_params is not None or s.skeleton is not None \
+            or anim.skeleton is not None:
+        return _pipeline(anim, out_path, s, report, decompose_params, blocks, fps, k_total, open_ended)
+    return _bone_search(anim, out_path, s, report, blocks, fps, k_total, open_ended)
+
+
+def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blocks, fps: float,
+                 k_total: int | None, open_ended: bool) -> dict:
+    """Bones "auto": `skingim.codec.stages.bones.search_bones` over the ladder of counts, every
+    candidate a whole encode into a hidden temporary folder beside `out_path` (removed at the end).
+
+    The candidates are encoded from the frames in `anim` (open-ended input: the first frames, after
+    which the stream is encoded once more, at the chosen count); otherwise the chosen count's full
+    file is the output (moved into place)."""
+    import os
+    import shutil
+    import tempfile
+
+    from skingim.codec.maps import max_bones
+    from skingim.codec.settings import options
+    from skingim.codec.stages.bones import QUICK_FRAMES, QUICK_VERTICES, START, ladder, search_bones
+    from skingim.decompose import DecomposeParams
+
+    t0 = time.perf_counter()
+    n = anim.n_vertices
+    # the geometry image's skinning maps hold max_bones(8) bones at 8 bits; the vertex weights any
+    hi = int(next(opt.hi for name, _, opt in options() if name == "bones"))
+    most = hi if s.vertex_domain else max_bones(s.map_bits or 8)
+    head = blocks if not open_ended else (lambda per: frame_blocks(anim.P, per))
+    k_head = k_total if not open_ended else anim.n_frames
+    tmp = Path(tempfile.mkdtemp(prefix=".skingim-bones-", dir=out_path.parent))
+    full: dict = {}
+    try:
+        def size(b: int, quick: bool) -> int:
+            path = tmp / f"{b}{'q' if quick else ''}.sgim"
+            if quick:
+                frames = min(QUICK_FRAMES, s.decompose_frames or QUICK_FRAMES)
+                sb = dataclasses.replace(s, bones=b, decompose_frames=max(2, frames))
+                dp = DecomposeParams(bones=min(b, n), iterations=10, max_fit_vertices=QUICK_VERTICES)
+            else:
+                sb, dp = dataclasses.replace(s, bones=b), None
+            summary = _pipeline(anim, path, sb, null_progress, dp, head, fps, k_head, open_ended)
+            if quick:
+                path.unlink()
+            else:
+                full[b] = (path, summary)
+            return int(summary["bytes_total"])
+
+        search = search_bones(size, ladder(n, most), START, report)
+        if open_ended:
+            summary = _pipeline(anim, out_path, dataclasses.replace(s, bones=search.chosen), report, None,
+                                blocks, fps, k_total, open_ended)
+        else:
+            path, summary = full[search.chosen]
+            os.replace(path, out_path)
+            summary["output"] = str(out_path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    summary["bones_search"] = search.to_dict()
+    summary["seconds_bones_search"] = time.perf_counter() - t0
+    return summary
 
 
 def _pipeline(anim: Animation, out_path: Path, s: EncodeSettings, report, decompose_params, blocks,
@@ -185,8 +252,8 @@ def encode_stream(frames, faces, out_path, settings: EncodeSettings | None = Non
     def blocks(per: int):  # the first frames, then the iterable's
         return _stream_blocks(head.P, it, per, head.n_vertices)
 
-    return _pipeline(head, Path(out_path), s, report, decompose_params, blocks, head.fps, None,
-                     open_ended=True)
+    return _encode(head, Path(out_path), s, report, decompose_params, blocks, head.fps, None,
+                   open_ended=True)
 
 
 def _stream_blocks(first: np.ndarray, rest_iter, per: int, n: int):

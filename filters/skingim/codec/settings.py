@@ -96,6 +96,7 @@ class Option:
     advanced : shown in the filter dialog's advanced section
     cli_off : the command line takes the off value too (False: leave the option out instead; the
         MeshLab filter, which cannot leave a parameter out, still takes it)
+    auto : the off value means "automatic", and the command line also takes the word ``auto`` for it
     """
 
     label: str
@@ -108,6 +109,7 @@ class Option:
     group: str = ""
     advanced: bool = False
     cli_off: bool = True
+    auto: bool = False
 
     def resolved_choices(self) -> tuple[str, ...]:
         return tuple(self.choices() if callable(self.choices) else self.choices)
@@ -142,8 +144,13 @@ class EncodeSettings:
         "from the vertex count (auto_width), or with connectivity gim and a target error the "
         "smallest width that reaches it",
         "int", 32, 1024, off=0)
-    bones: int = _opt(48, "Bones", "bones of the skinning decomposition (ignored with a skeleton)",
-                      "int", 1, 512, group="skeleton")
+    bones: int | None = _opt(
+        48, "Bones",
+        "bones of the skinning decomposition (ignored with a skeleton); 0: automatic, the count that "
+        "makes the file smallest at the error bound, searched from 48 on a ladder of counts half an "
+        "octave apart, never larger than the 48-bone file, about 2-3 times the encoding time "
+        "(`skingim.codec.stages.bones`; auto on the command line)",
+        "int", 1, 512, off=0, group="skeleton", auto=True)
     skeleton: Any = _opt(
         None, "Skeleton file",
         "skeleton JSON (skingim decompose -o) used instead of decomposing, or a file with a skin "
@@ -267,6 +274,10 @@ class EncodeSettings:
     def __post_init__(self):
         if isinstance(self.dt, bool):  # the Python API also takes dt=True / False
             object.__setattr__(self, "dt", "on" if self.dt else "off")
+        for f in dataclasses.fields(self):  # "auto" for an option whose off value means automatic
+            if f.metadata["option"].auto and isinstance(getattr(self, f.name), str) \
+                    and getattr(self, f.name).strip().lower() == "auto":
+                object.__setattr__(self, f.name, None)
         for f in dataclasses.fields(self):  # None for an option that is never off: its default
             if getattr(self, f.name) is None and f.default is not None:
                 if f.metadata["option"].off is None:
@@ -420,6 +431,8 @@ def cli_arguments(parser) -> None:
         help_text = opt.help if plain else f"{opt.help} (default {shown})"
         if opt.kind == "enum":
             kw["choices"] = opt.resolved_choices()
+        elif opt.kind == "int" and opt.auto:
+            kw["type"], kw["metavar"] = _int_or_auto(opt.off), "N|auto"
         elif opt.kind == "int":
             kw["type"] = int
         elif opt.kind in ("float", "percent"):
@@ -427,6 +440,23 @@ def cli_arguments(parser) -> None:
             if opt.kind == "percent":
                 kw["metavar"] = "PCT"
         target.add_argument("--" + name.replace("_", "-"), help=help_text.replace("%", "%%"), **kw)
+
+
+def _int_or_auto(off: float):
+    """argparse type of an integer option whose off value means automatic: an integer, or the word
+    ``auto`` for the off value."""
+    import argparse
+
+    def parse(text: str) -> int:
+        if text.strip().lower() == "auto":
+            return int(off)
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is neither an integer nor auto") from None
+
+    parse.__name__ = "int_or_auto"
+    return parse
 
 
 def settings_from_args(args) -> EncodeSettings:

@@ -1,0 +1,110 @@
+"""The bone count of the decomposition chosen by the file's size at the error bound (``bones`` 0,
+"auto" on the command line).
+
+The bytes of a file as a function of the bone count have no closed form: more bones cost more
+pose bytes per frame (6 numbers a bone) and more weight bytes, and leave a smaller skinning
+residual, so fewer corrections and basis bytes; where the balance lies depends on the animation and
+the bound (horse_gallop at 0.3 %: 48 bones 45.3 kB, 32 and 64 bones 49 kB; elastic_cow at 0.1 %: 96
+bones 11 % smaller than 48). The search therefore encodes, and the decomposition dominates the cost
+(horse_gallop, 48 bones: 19.5 s of the 21 s static conversion), so:
+
+1. quick sizes: each candidate of `LADDER` is encoded with a quick decomposition (weights fitted on
+   at most `QUICK_FRAMES` evenly spaced frames and `QUICK_VERTICES` sampled vertices, every frame's
+   transforms fitted to them), the whole pipeline after it as usual (rest package, basis, stream,
+   container) into a temporary file whose size is the candidate's quick size. From the default count
+   (`START`) the search walks the ladder (a discrete descent on log bones): both neighbours, then
+   on in the direction that is smaller until a count is not;
+2. the default count is encoded with the full decomposition (the file when no other count wins);
+3. when the quick size of another count is smaller by more than `MIN_GAIN`, that count is encoded
+   with the full decomposition too, and the smaller of the two full files is kept (the default on
+   a tie). The full over quick ratio of the default count is reported (``scale``): how much the
+   quick decomposition costs.
+
+So the file is never larger than the default count's, and it is the file ``bones`` fixed at the
+chosen count would give, byte for byte. The search is deterministic (every encode is).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+__all__ = ["BoneSearch", "LADDER", "MIN_GAIN", "QUICK_FRAMES", "QUICK_VERTICES", "START", "ladder",
+           "search_bones"]
+
+LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # candidate counts, about half an octave apart
+START = 48  # the default count (`EncodeSettings.bones`), where the search starts
+QUICK_FRAMES = 16  # frames the quick decomposition fits its weights on (at most)
+QUICK_VERTICES = 2048  # vertices it fits on (at most; every vertex then gets weights)
+MIN_GAIN = 0.01  # share of the quick size another count must save to be encoded in full
+
+
+def ladder(n_vertices: int, most: int) -> tuple[int, ...]:
+    """The candidate counts for a mesh of `n_vertices`: `LADDER` up to min(n, most), with the
+    cap itself when it is not a rung."""
+    cap = max(1, min(int(n_vertices), int(most)))
+    rungs = [b for b in LADDER if b <= cap]
+    return tuple(rungs + ([cap] if not rungs or rungs[-1] != cap else []))
+
+
+@dataclass
+class BoneSearch:
+    """What the search measured (the summary's ``bones_search``)."""
+
+    chosen: int
+    quick: dict = field(default_factory=dict)  # count -> bytes with the quick decomposition
+    full: dict = field(default_factory=dict)  # count -> bytes with the full decomposition
+    scale: float = 1.0  # full / quick bytes of the start count
+
+    def to_dict(self) -> dict:
+        return {"chosen": self.chosen, "quick": {str(b): v for b, v in sorted(self.quick.items())},
+                "full": {str(b): v for b, v in sorted(self.full.items())}, "scale": round(self.scale, 4)}
+
+
+def search_bones(size: Callable[[int, bool], int], rungs: tuple[int, ...], start: int = START,
+                 report=None) -> BoneSearch:
+    """Choose the bone count among `rungs` (increasing).
+
+    Parameters
+    ----------
+    size : size(b, quick) -> bytes of the file with b bones, quick or full decomposition (the caller
+        keeps the full files so that the chosen one is not encoded again)
+    rungs : the candidate counts, increasing (`ladder`)
+    start : the count the search starts from and compares against with the full decomposition
+        (the largest rung at most `start` when it is not one)
+    report : callback report(done, total, message)
+
+    Returns
+    -------
+    BoneSearch, ``chosen`` the count whose full file is the smallest of those encoded in full
+    """
+    rungs = tuple(sorted(set(int(b) for b in rungs)))
+    i0 = max([i for i, b in enumerate(rungs) if b <= start] or [0])
+    quick: dict[int, int] = {}
+
+    def q(i: int) -> int:
+        b = rungs[i]
+        if b not in quick:
+            if report is not None:
+                report(len(quick), len(quick) + 2, f"bones {b}: quick size")
+            quick[b] = int(size(b, True))
+        return quick[b]
+
+    best = i0
+    q(i0)
+    for step in (-1, 1):  # the neighbours, then on where the size falls
+        i = i0 + step
+        while 0 <= i < len(rungs) and q(i) < quick[rungs[best]]:
+            best, i = i, i + step
+        if best != i0:
+            break
+    b0 = rungs[i0]
+    full = {b0: int(size(b0, False))}
+    scale = full[b0] / max(quick[b0], 1)
+    out = BoneSearch(b0, quick, full, scale)
+    b1 = rungs[best]
+    if b1 != b0 and quick[b1] < (1.0 - MIN_GAIN) * quick[b0]:
+        full[b1] = int(size(b1, False))
+        if full[b1] < full[b0]:
+            out.chosen = b1
+    return out

@@ -143,8 +143,8 @@ def test_wrong_parameters_raise_with_the_message(pml, horse):
         ms.generate_skingim_geometry_image(no_such_parameter=1)
     with pytest.raises(pml.InvalidEnumException, match="'nope' not found"):  # checked by pymeshlab
         ms.apply_skingim_encode(skinning="nope")
-    with pytest.raises(pml.PyMeshLabException, match=r"bones: 0 is out of range \[1, 512\]"):
-        ms.apply_skingim_encode(bones=0)
+    with pytest.raises(pml.PyMeshLabException, match=r"bones: 600 is out of range \[1, 512\]"):
+        ms.apply_skingim_encode(bones=600)  # (0 is automatic: `skingim.codec.stages.bones`)
     with pytest.raises(pml.PyMeshLabException, match="input_path: no such file"):
         ms.apply_skingim_decode(input_path="/nonexistent/x.sgim")
     assert ms.mesh_number() == 1  # failures add no layer

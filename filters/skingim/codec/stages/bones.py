@@ -40,11 +40,12 @@ MIN_GAIN = 0.01  # share of the quick size another count must save to be encoded
 
 
 def ladder(n_vertices: int, most: int) -> tuple[int, ...]:
-    """The candidate counts for a mesh of `n_vertices`: `LADDER` up to min(n, most), with the
-    cap itself when it is not a rung."""
+    """The candidate counts for a mesh of `n_vertices`: `LADDER` up to min(n, most), with that
+    cap itself when it falls between two rungs (or below the first)."""
     cap = max(1, min(int(n_vertices), int(most)))
     rungs = [b for b in LADDER if b <= cap]
-    return tuple(rungs + ([cap] if not rungs or rungs[-1] != cap else []))
+    between = cap < LADDER[-1] and cap not in rungs
+    return tuple(rungs + ([cap] if between else []))
 
 
 @dataclass

@@ -118,7 +118,13 @@ def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blo
 
     from skingim.codec.maps import max_bones
     from skingim.codec.settings import options
-    from skingim.codec.stages.bones import QUICK_FRAMES, QUICK_VERTICES, START, ladder, search_bones
+    from skingim.codec.stages.bones import (
+        QUICK_INIT_ITERATIONS,
+        QUICK_ITERATIONS,
+        START,
+        ladder,
+        search_bones,
+    )
     from skingim.decompose import DecomposeParams
 
     t0 = time.perf_counter()
@@ -133,12 +139,9 @@ def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blo
     try:
         def size(b: int, quick: bool) -> int:
             path = tmp / f"{b}{'q' if quick else ''}.sgim"
-            if quick:
-                frames = min(QUICK_FRAMES, s.decompose_frames or QUICK_FRAMES)
-                sb = dataclasses.replace(s, bones=b, decompose_frames=max(2, frames))
-                dp = DecomposeParams(bones=min(b, n), iterations=10, max_fit_vertices=QUICK_VERTICES)
-            else:
-                sb, dp = dataclasses.replace(s, bones=b), None
+            sb = dataclasses.replace(s, bones=b)
+            dp = DecomposeParams(bones=min(b, n), iterations=QUICK_ITERATIONS,
+                                 init_iterations=QUICK_INIT_ITERATIONS) if quick else None
             summary = _pipeline(anim, path, sb, null_progress, dp, head, fps, k_head, open_ended)
             if quick:
                 path.unlink()

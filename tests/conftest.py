@@ -70,6 +70,7 @@ HEAVY_MODULES = {
     "test_basis", "test_decompose", "test_batch", "test_determinism", "test_newcomer", "test_codec",
     "test_rest_vertices", "test_poses", "test_vertex_fit", "test_surface", "test_segments",
     "test_trailing_bytes", "test_reliability", "test_vertex_order", "test_gim_bound", "test_readme",
+    "test_bones_auto",
 }
 
 # The longest modules first (seconds of one serial run on 2 cores, ~2x CI's), so that pytest-xdist

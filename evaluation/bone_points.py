@@ -158,7 +158,38 @@ def _table(rows_path: Path, out: Path, args) -> None:
                 f"{a['bytes']:,} | {a['bytes'] / f['bytes']:.3f} | {a['bones']} | "
                 f"{a['seconds']:.0f} ({a['cpu_seconds']:.0f}) | "
                 f"{f['vertex_max_pct']:.4f} / {a['vertex_max_pct']:.4f} | {lad_txt} | {quick} |")
+    lines += ["", *_findings(got, datasets)]
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _findings(got: dict, datasets: list) -> list[str]:
+    """Sentences over the table: auto against 48, against the ladder's best, its cost, the bound."""
+    pts = [(ds, b) for ds in datasets for b in BOUNDS if (ds, b, "auto") in got and (ds, b, "48") in got]
+    if not pts:
+        return []
+    ratio = [got[(ds, b, "auto")]["bytes"] / got[(ds, b, "48")]["bytes"] for ds, b in pts]
+    loss, moved = [], []
+    for ds, b in pts:
+        lad = {int(run): r["bytes"] for (d, bb, run), r in got.items()
+               if d == ds and bb == b and run.isdigit()}
+        best = min(lad.values())
+        loss.append((got[(ds, b, "auto")]["bytes"] / best - 1.0, ds, b, min(lad, key=lad.get)))
+        if got[(ds, b, "auto")]["bones"] != 48:
+            moved.append(f"{ds} {b} % ({got[(ds, b, 'auto')]['bones']})")
+    cpu = [got[(ds, b, "auto")]["cpu_seconds"] / got[(ds, b, "48")]["cpu_seconds"] for ds, b in pts]
+    worst = max(loss)
+    held = all(max(got[(ds, b, r)]["vertex_max_pct"] for r in ("48", "auto")) <= b for ds, b in pts)
+    return [
+        f"- Points: {len(pts)}. auto / 48 bytes: mean {np.mean(ratio):.3f}, min {min(ratio):.3f}, max "
+        f"{max(ratio):.3f} (never above 1 by construction). auto chose another count than 48 at "
+        f"{len(moved)}: {', '.join(moved) or 'none'}.",
+        "- Against the best count of the ladder (each encoded in full): auto is "
+        f"{np.mean([x[0] for x in loss]):.1%} larger on average, at most {worst[0]:.1%} "
+        f"({worst[1]} {worst[2]} %, best {worst[3]} bones); "
+        f"equal to it at {sum(x[0] <= 0 for x in loss)} of {len(pts)}.",
+        f"- Cost: auto's CPU seconds over 48's: mean {np.mean(cpu):.1f}x, max {max(cpu):.1f}x.",
+        f"- Bound: every vertex of every frame within B in every file: {'yes' if held else 'NO'}.",
+    ]
 
 
 if __name__ == "__main__":

@@ -145,3 +145,26 @@ def test_auto_on_a_real_clip_keeps_the_bound_and_is_no_larger_than_48(datasets, 
         assert again.read_bytes() == auto.read_bytes()
     else:
         assert auto.read_bytes() == fixed.read_bytes()
+
+
+def test_auto_on_an_open_ended_stream_searches_on_the_first_frames(datasets, tmp_path):
+    """encode_stream: the counts are compared on the first frames, then the whole stream is coded
+    once at the chosen count (the same file as that count fixed); every frame keeps the bound."""
+    from skingim.codec.decoder import Decoder
+    from skingim.codec.encoder import encode_stream
+    from skingim.io import load_animation
+    from skingim.metrics import max_vertex_error_pct
+
+    anim = load_animation(datasets / "sydney_md2" / "sydney.md2")
+    P = np.asarray(anim.P[:40], dtype=np.float64)
+    auto, fixed = tmp_path / "auto.sgim", tmp_path / "fixed.sgim"
+    s = encode_stream(iter(P), anim.F, auto, first_frames=20, target_error=0.3, bones="auto")
+    search = s["bones_search"]
+    assert s["frames"] == 40 and s["bones"] == search["chosen"]
+    assert set(search["full"]) >= {"48"} and len(search["quick"]) >= 3
+    encode_stream(iter(P), anim.F, fixed, first_frames=20, target_error=0.3, bones=s["bones"])
+    assert auto.read_bytes() == fixed.read_bytes()
+    with Decoder(auto) as d:
+        D = np.stack([np.asarray(Y, dtype=np.float64) for Y in d.frames()])
+    assert max_vertex_error_pct(P, D, per_frame=True) <= 0.3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["auto.sgim", "fixed.sgim"]

@@ -93,17 +93,25 @@ def main(argv=None) -> int:
         from threadpoolctl import threadpool_limits
 
         ladder = [int(b) for b in args.ladder.split(",") if b]
+        done = set()  # rows already measured (a run that stopped goes on where it was)
+        if rows_path.exists():
+            for line in rows_path.read_text(encoding="utf-8").splitlines():
+                if line.strip():
+                    r = json.loads(line)
+                    done.add((r["dataset"], r["bound"], r["run"]))
         with tempfile.TemporaryDirectory(prefix="skingim-bones-") as tmp, threadpool_limits(limits=1):
             for ds in args.datasets.split(","):
                 anim = R.load(ds)
                 for bound in BOUNDS:
                     for what, bones in (("48", 48), ("auto", None)):
+                        if (ds, bound, what) in done:
+                            continue
                         row = {"dataset": ds, "bound": bound, "run": what,
                                **_encode(anim, bound, bones, Path(tmp))}
                         _append(rows_path, row)
                 with _MemoDecompose():
                     for b in ladder:
-                        for bound in BOUNDS:
+                        for bound in [x for x in BOUNDS if (ds, x, str(b)) not in done]:
                             row = {"dataset": ds, "bound": bound, "run": str(b),
                                    **_encode(anim, bound, b, Path(tmp))}
                             for key in ("seconds", "cpu_seconds", "seconds_static"):

@@ -36,7 +36,7 @@ def _sizes(best: float, quick_cost: float = 1.02, full_of=None):
     (48, 48, {32, 48, 64}),  # both neighbours, neither smaller
     (96, 96, {32, 48, 64, 96, 128}),  # up until a count is not smaller
     (128, 128, {32, 48, 64, 96, 128, 192}),
-    (20, 24, {16, 24, 32, 48}),  # down (the up neighbour is not tried once down is smaller)
+    (20, 24, {12, 16, 24, 32, 48}),  # down (not up once down is smaller); 16 within SLACK of 24
     (8, 8, {8, 12, 16, 24, 32, 48}),  # to the ladder's end
     (256, 256, {32, 48, 64, 96, 128, 192, 256}),
 ])

@@ -8,17 +8,19 @@ the bound (horse_gallop at 0.3 %: 48 bones 45.3 kB, 32 and 64 bones 49 kB; elast
 bones 11 % smaller than 48). The search therefore encodes, and the decomposition dominates the cost
 (horse_gallop, 48 bones: 19.5 s of the 21 s static conversion), so:
 
-1. quick sizes: each candidate of `LADDER` is encoded with a quick decomposition
-   (`QUICK_ITERATIONS` alternations instead of 10, `QUICK_INIT_ITERATIONS` reassignment rounds per
-   split stage instead of 6; the same frames and vertices), the whole pipeline after it as usual (rest package, basis,
+1. quick sizes: each candidate of `LADDER` is encoded with a quick decomposition (`QUICK_ITERATIONS`
+   alternations instead of 10, `QUICK_INIT_ITERATIONS` reassignment rounds per split stage instead
+   of 6; the same frames and vertices), the whole pipeline after it as usual (rest package, basis,
    stream, container) into a temporary file whose size is the candidate's quick size. From the
    default count (`START`) the search walks the ladder (a discrete descent on log bones): both
-   neighbours, then on in the direction that is smaller until a count is not. Fitting the weights
-   on fewer frames instead (16 of horse_gallop's 48, and 2048 sampled vertices) was cheaper but
-   ranked wrongly: it favours fewer bones, which generalize better to the frames left out
-   (horse_gallop at 0.3 %: 32 bones 5 % below 48 quick, 10 % above in full); the quick
-   decomposition here ranked horse_gallop at 0.3 % (32 / 48 / 64 / 96 bones) and elastic_cow at
-   0.1 % (48 / 64 / 96 / 128) as the full one does, its files 1-4 % larger, in 40-60 % of its time;
+   neighbours, then on in a direction while a count is not larger than the best so far by more than
+   `SLACK` (the quick sizes are that noisy: horse_gallop at 0.03 %, 48 and 64 bones quick within 0.1
+   %, 96 bones 3 % below 48 in full). Fitting the weights on fewer frames instead (16 of
+   horse_gallop's 48, and 2048 sampled vertices) was cheaper but ranked wrongly: it favours fewer
+   bones, which generalize better to the frames left out (horse_gallop at 0.3 %: 32 bones 5 % below
+   48 quick, 10 % above in full); the quick decomposition here ranked horse_gallop at 0.3 % (32 / 48
+   / 64 / 96 bones) and elastic_cow at 0.1 % (48 / 64 / 96 / 128) as the full one does, its files
+   1-4 % larger, in 40-60 % of its time;
 2. the default count is encoded with the full decomposition (the file when no other count wins);
 3. when the quick size of another count is smaller by more than `MIN_GAIN`, that count is encoded
    with the full decomposition too, and the smaller of the two full files is kept (the default on
@@ -34,14 +36,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-__all__ = ["BoneSearch", "LADDER", "MIN_GAIN", "QUICK_INIT_ITERATIONS", "QUICK_ITERATIONS", "START",
-           "ladder", "search_bones"]
+__all__ = ["BoneSearch", "LADDER", "MIN_GAIN", "QUICK_INIT_ITERATIONS", "QUICK_ITERATIONS", "SLACK",
+           "START", "ladder", "search_bones"]
 
 LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # candidate counts, about half an octave apart
 START = 48  # the default count (`EncodeSettings.bones`), where the search starts
 QUICK_ITERATIONS = 3  # alternations of the quick decomposition (`DecomposeParams.iterations`)
 QUICK_INIT_ITERATIONS = 2  # its reassignment rounds per split stage (`DecomposeParams.init_iterations`)
 MIN_GAIN = 0.01  # share of the quick size another count must save to be encoded in full
+SLACK = 0.01  # the walk goes on past counts up to this share above the best (the quick sizes' noise)
 
 
 def ladder(n_vertices: int, most: int) -> tuple[int, ...]:
@@ -98,10 +101,11 @@ def search_bones(size: Callable[[int, bool], int], rungs: tuple[int, ...], start
 
     best = i0
     q(i0)
-    for step in (-1, 1):  # the neighbours, then on where the size falls
+    for step in (-1, 1):  # the neighbours, then on while the size is not above the best by SLACK
         i = i0 + step
-        while 0 <= i < len(rungs) and q(i) < quick[rungs[best]]:
-            best, i = i, i + step
+        while 0 <= i < len(rungs) and q(i) <= (1.0 + SLACK) * quick[rungs[best]]:
+            best = i if quick[rungs[i]] < quick[rungs[best]] else best
+            i += step
         if best != i0:
             break
     b0 = rungs[i0]

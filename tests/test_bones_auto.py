@@ -51,29 +51,31 @@ def test_search_finds_the_smallest_count_of_a_convex_size(best, chosen, walked):
     assert out.scale == pytest.approx(1 / 1.02, abs=1e-4)  # full over quick bytes of 48
 
 
-def test_search_keeps_48_when_the_full_file_of_the_quick_winner_is_larger():
-    """The quick sizes say 64, the full decomposition at 64 is larger than at 48: 48 is kept."""
+def test_search_keeps_the_smallest_file_quick_or_full():
+    """The quick sizes say 64, the full decomposition at 64 is larger than at 48 and than the quick
+    file of 64: that quick file is kept (every candidate meets the bound)."""
     def full_of(b):
         return {32: 110_000, 48: 100_000, 64: 101_000, 96: 120_000}[b]
 
     def size(b, quick):
         calls.append((b, quick))
-        return (90_000 if b == 64 else full_of(b)) if quick else full_of(b)
+        return (90_000 if b == 64 else full_of(b) + 500) if quick else full_of(b)
 
     calls = []
     out = search_bones(size, (32, 48, 64, 96))
-    assert out.chosen == 48 and out.full == {48: 100_000, 64: 101_000}
-    assert out.quick == {32: 110_000, 48: 100_000, 64: 90_000, 96: 120_000}
+    assert (out.chosen, out.decomposition) == (64, "quick") and out.full == {48: 100_000, 64: 101_000}
+    assert out.quick == {32: 110_500, 48: 100_500, 64: 90_000, 96: 120_500}
+    assert out.to_dict()["decomposition"] == "quick"
 
 
 def test_search_skips_the_full_encode_of_a_gain_below_min_gain():
     def size(b, quick):
         calls.append((b, quick))
-        return {32: 100_000, 48: 100_000 * (1 + MIN_GAIN / 2), 64: 120_000}[b] if quick else 100_500
+        return {32: 100_000, 48: 100_000 * (1 + MIN_GAIN / 2), 64: 120_000}[b] if quick else 99_000
 
     calls = []
     out = search_bones(size, (32, 48, 64))
-    assert out.chosen == 48 and [b for b, q in calls if not q] == [48]
+    assert (out.chosen, out.decomposition) == (48, "full") and [b for b, q in calls if not q] == [48]
 
 
 def test_ladder_is_capped_by_the_vertices_and_the_maps():
@@ -98,6 +100,17 @@ def test_auto_in_the_settings_the_cli_and_the_filter_value():
         EncodeSettings(bones=600).validate()
 
 
+def _quick(summary: dict, kind: str):
+    """The decomposition parameters of the file `bones_search` kept (None: the full decomposition)."""
+    from skingim.codec.stages.bones import QUICK_INIT_ITERATIONS, QUICK_ITERATIONS
+    from skingim.decompose import DecomposeParams
+
+    if kind == "full":
+        return None
+    return DecomposeParams(bones=summary["bones"], iterations=QUICK_ITERATIONS,
+                           init_iterations=QUICK_INIT_ITERATIONS)
+
+
 def _run(*args, tmp_path):
     return subprocess.run([sys.executable, "-m", "skingim.cli", "encode", *map(str, args)], cwd=tmp_path,
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600)
@@ -119,8 +132,9 @@ def test_bad_bones_give_one_line_exit_2_and_no_output(value, message, tmp_path):
 
 def test_auto_on_a_real_clip_keeps_the_bound_and_is_no_larger_than_48(datasets, tmp_path):
     """elastic_cow, 24 frames, bound 0.1 %: the search's file is within the bound at every vertex of
-    every frame, no larger than the 48-bone file, and the file `bones` fixed at the chosen count gives,
-    byte for byte; the hidden folder of the candidates is gone."""
+    every frame, the smallest of the candidates, so no larger than the 48-bone file, and the file
+    `bones` fixed at the chosen count (and decomposition) gives, byte for byte; the hidden folder of
+    the candidates is gone."""
     from skingim.codec.decoder import Decoder
     from skingim.codec.encoder import encode_animation
     from skingim.metrics import max_vertex_error_pct
@@ -138,13 +152,15 @@ def test_auto_on_a_real_clip_keeps_the_bound_and_is_no_larger_than_48(datasets, 
     with Decoder(auto) as d:
         D = np.stack([np.asarray(Y, dtype=np.float64) for Y in d.frames()])
     assert max_vertex_error_pct(anim.P, D, per_frame=True) <= 0.1
-    if s["bones"] != 48:  # the chosen count's file, as `--bones <chosen>` writes it
-        assert search["full"][str(s["bones"])] == s["bytes_total"] < f48["bytes_total"]
-        again = tmp_path / "again.sgim"
-        encode_animation(anim, again, target_error=0.1, bones=s["bones"])
-        assert again.read_bytes() == auto.read_bytes()
-    else:
+    kind = search["decomposition"]
+    assert s["bytes_total"] == min([*search["full"].values(), *search["quick"].values()])
+    assert search[kind][str(s["bones"])] == s["bytes_total"]
+    if (s["bones"], kind) == (48, "full"):
         assert auto.read_bytes() == fixed.read_bytes()
+    else:  # the chosen file, as `bones` fixed (and the quick decomposition's parameters) write it
+        again = tmp_path / "again.sgim"
+        encode_animation(anim, again, target_error=0.1, bones=s["bones"], decompose_params=_quick(s, kind))
+        assert again.read_bytes() == auto.read_bytes()
 
 
 def test_auto_on_an_open_ended_stream_searches_on_the_first_frames(datasets, tmp_path):
@@ -162,7 +178,8 @@ def test_auto_on_an_open_ended_stream_searches_on_the_first_frames(datasets, tmp
     search = s["bones_search"]
     assert s["frames"] == 40 and s["bones"] == search["chosen"]
     assert set(search["full"]) >= {"48"} and len(search["quick"]) >= 3
-    encode_stream(iter(P), anim.F, fixed, first_frames=20, target_error=0.3, bones=s["bones"])
+    encode_stream(iter(P), anim.F, fixed, first_frames=20, target_error=0.3, bones=s["bones"],
+                  decompose_params=_quick(s, search["decomposition"]))
     assert auto.read_bytes() == fixed.read_bytes()
     with Decoder(auto) as d:
         D = np.stack([np.asarray(Y, dtype=np.float64) for Y in d.frames()])

@@ -110,8 +110,8 @@ def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blo
     candidate a whole encode into a hidden temporary folder beside `out_path` (removed at the end).
 
     The candidates are encoded from the frames in `anim` (open-ended input: the first frames, after
-    which the stream is encoded once more, at the chosen count); otherwise the chosen count's full
-    file is the output (moved into place)."""
+    which the stream is encoded once more, at the chosen count and decomposition); otherwise the
+    smallest candidate file is the output (moved into place)."""
     import os
     import shutil
     import tempfile
@@ -135,26 +135,27 @@ def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blo
     head = blocks if not open_ended else (lambda per: frame_blocks(anim.P, per))
     k_head = k_total if not open_ended else anim.n_frames
     tmp = Path(tempfile.mkdtemp(prefix=".skingim-bones-", dir=out_path.parent))
-    full: dict = {}
+    files: dict = {}  # (bones, quick) -> (path, summary)
+
+    def params(b: int, quick: bool):
+        return DecomposeParams(bones=min(b, n), iterations=QUICK_ITERATIONS,
+                               init_iterations=QUICK_INIT_ITERATIONS) if quick else None
+
     try:
         def size(b: int, quick: bool) -> int:
             path = tmp / f"{b}{'q' if quick else ''}.sgim"
-            sb = dataclasses.replace(s, bones=b)
-            dp = DecomposeParams(bones=min(b, n), iterations=QUICK_ITERATIONS,
-                                 init_iterations=QUICK_INIT_ITERATIONS) if quick else None
-            summary = _pipeline(anim, path, sb, null_progress, dp, head, fps, k_head, open_ended)
-            if quick:
-                path.unlink()
-            else:
-                full[b] = (path, summary)
+            summary = _pipeline(anim, path, dataclasses.replace(s, bones=b), null_progress, params(b, quick),
+                                head, fps, k_head, open_ended)
+            files[(b, quick)] = (path, summary)
             return int(summary["bytes_total"])
 
         search = search_bones(size, ladder(n, most), START, report)
+        quick = search.decomposition == "quick"
         if open_ended:
-            summary = _pipeline(anim, out_path, dataclasses.replace(s, bones=search.chosen), report, None,
-                                blocks, fps, k_total, open_ended)
+            summary = _pipeline(anim, out_path, dataclasses.replace(s, bones=search.chosen), report,
+                                params(search.chosen, quick), blocks, fps, k_total, open_ended)
         else:
-            path, summary = full[search.chosen]
+            path, summary = files[(search.chosen, quick)]
             os.replace(path, out_path)
             summary["output"] = str(out_path)
     finally:

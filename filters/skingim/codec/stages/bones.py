@@ -21,14 +21,17 @@ bones 11 % smaller than 48). The search therefore encodes, and the decomposition
    48 quick, 10 % above in full); the quick decomposition here ranked horse_gallop at 0.3 % (32 / 48
    / 64 / 96 bones) and elastic_cow at 0.1 % (48 / 64 / 96 / 128) as the full one does, its files
    1-4 % larger, in 40-60 % of its time;
-2. the default count is encoded with the full decomposition (the file when no other count wins);
+2. the default count is encoded with the full decomposition;
 3. when the quick size of another count is smaller by more than `MIN_GAIN`, that count is encoded
-   with the full decomposition too, and the smaller of the two full files is kept (the default on
-   a tie). The full over quick ratio of the default count is reported (``scale``): how much the
-   quick decomposition costs.
+   with the full decomposition too. The full over quick ratio of the default count is reported
+   (``scale``): how much the quick decomposition costs (horse_gallop 0.94-0.96, elastic_cow
+   0.97-1.0, but chicken_crossing 1.003-1.03: there the quick decomposition's files are smaller);
+4. every file encoded meets the bound, so the smallest of them all is kept, quick or full (a full
+   one, then fewer bones, on a tie).
 
-So the file is never larger than the default count's, and it is the file ``bones`` fixed at the
-chosen count would give, byte for byte. The search is deterministic (every encode is).
+So the file is never larger than the default count's; when a full decomposition's file is kept
+(``decomposition`` "full") it is the file ``bones`` fixed at the chosen count gives, byte for byte.
+The search is deterministic (every encode is).
 """
 
 from __future__ import annotations
@@ -64,9 +67,11 @@ class BoneSearch:
     quick: dict = field(default_factory=dict)  # count -> bytes with the quick decomposition
     full: dict = field(default_factory=dict)  # count -> bytes with the full decomposition
     scale: float = 1.0  # full / quick bytes of the start count
+    decomposition: str = "full"  # of the file kept: "full" or "quick"
 
     def to_dict(self) -> dict:
-        return {"chosen": self.chosen, "quick": {str(b): v for b, v in sorted(self.quick.items())},
+        return {"chosen": self.chosen, "decomposition": self.decomposition,
+                "quick": {str(b): v for b, v in sorted(self.quick.items())},
                 "full": {str(b): v for b, v in sorted(self.full.items())}, "scale": round(self.scale, 4)}
 
 
@@ -115,6 +120,8 @@ def search_bones(size: Callable[[int, bool], int], rungs: tuple[int, ...], start
     b1 = rungs[best]
     if b1 != b0 and quick[b1] < (1.0 - MIN_GAIN) * quick[b0]:
         full[b1] = int(size(b1, False))
-        if full[b1] < full[b0]:
-            out.chosen = b1
+    # the smallest file of all (every one meets the bound); on a tie full before quick, fewer bones
+    files = [(v, 0, b) for b, v in full.items()] + [(v, 1, b) for b, v in quick.items()]
+    _, kind, out.chosen = min(files)
+    out.decomposition = ("full", "quick")[kind]
     return out

@@ -143,7 +143,8 @@ def _table(rows_path: Path, out: Path, args) -> None:
              "Connectivity original, input vertex order, `--target-error B`; \"max err\" is the largest "
              "error of any vertex of any frame, % of that frame's bbox diagonal (every frame decoded). "
              "\"ladder\" is every count encoded with the full decomposition (bytes of "
-             "`--bones b`); \"quick\" the sizes auto's search measured with its quick decompositions.\n",
+             "`--bones b`); \"quick\" the sizes auto's search measured with its quick decompositions; "
+             "auto keeps the smallest file it encoded (\"q\" after its bones: a quick decomposition's).\n",
              "| data | bound | 48 bones B | 48 s wall (cpu) | auto B | auto / 48 | auto bones "
              "| auto s wall (cpu) | max err 48 / auto % "
              "| ladder bytes (best marked) | auto's quick sizes |",
@@ -163,7 +164,8 @@ def _table(rows_path: Path, out: Path, args) -> None:
             quick = ", ".join(f"{b}: {v:,}" for b, v in qs)
             lines.append(
                 f"| {ds} | {bound} % | {f['bytes']:,} | {f['seconds']:.0f} ({f['cpu_seconds']:.0f}) | "
-                f"{a['bytes']:,} | {a['bytes'] / f['bytes']:.3f} | {a['bones']} | "
+                f"{a['bytes']:,} | {a['bytes'] / f['bytes']:.3f} | {a['bones']}"
+                f"{' q' if a['search'].get('decomposition') == 'quick' else ''} | "
                 f"{a['seconds']:.0f} ({a['cpu_seconds']:.0f}) | "
                 f"{f['vertex_max_pct']:.4f} / {a['vertex_max_pct']:.4f} | {lad_txt} | {quick} |")
     lines += ["", *_findings(got, datasets)]
@@ -194,7 +196,8 @@ def _findings(got: dict, datasets: list) -> list[str]:
         "- Against the best count of the ladder (each encoded in full): auto is "
         f"{np.mean([x[0] for x in loss]):.1%} larger on average, at most {worst[0]:.1%} "
         f"({worst[1]} {worst[2]} %, best {worst[3]} bones); "
-        f"equal to it at {sum(x[0] <= 0 for x in loss)} of {len(pts)}.",
+        f"no larger than it at {sum(x[0] <= 0 for x in loss)} of {len(pts)} (auto may pick a count "
+        "beyond the ladder, or keep a quick decomposition's file).",
         f"- Cost: auto's CPU seconds over 48's: mean {np.mean(cpu):.1f}x, max {max(cpu):.1f}x.",
         f"- Bound: every vertex of every frame within B in every file: {'yes' if held else 'NO'}.",
     ]

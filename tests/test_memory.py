@@ -167,3 +167,22 @@ def test_encode_stream_with_a_given_skeleton(tmp_path):
         bound = 0.5 / 100 * dec.header.source["diag"]
         err = max(float(np.linalg.norm(Y - P[f], axis=1).max()) for f, Y in enumerate(dec.frames()))
     assert err <= bound * (1 + 1e-9), (err, bound)
+
+
+def test_encode_stream_at_a_bound_with_fewer_first_frames_than_a_segment(cycle, tmp_path):
+    """The residual basis is trained on the first frames, whose last segment is then only the head of
+    the stream's (first 10 frames, segments of 20): the stream codes that segment whole (it wrote
+    10 frames of poses for a 20-frame segment, a file the decoder refused), and every frame of every
+    segment keeps the bound."""
+    from skingim.metrics import max_vertex_error_pct
+
+    P, F = cycle
+    Pl = _looped(P, 50)
+    out = tmp_path / "s.sgim"
+    s = encode_stream(iter(Pl), F, out, fps=20.0, first_frames=10, target_error=0.3, bones=3,
+                      segment_seconds=1.0)
+    with Decoder(out) as d:
+        assert [(g.first, g.frames) for g in d.reader.segments] == [(0, 20), (20, 20), (40, 10)]
+        D = np.stack([np.asarray(Y, dtype=np.float64) for Y in d.frames()])
+    assert s["frames"] == 50 and len(D) == 50
+    assert max_vertex_error_pct(Pl, D, per_frame=True) <= 0.3

@@ -143,7 +143,7 @@ def test_wrong_parameters_raise_with_the_message(pml, horse):
         ms.generate_skingim_geometry_image(no_such_parameter=1)
     with pytest.raises(pml.InvalidEnumException, match="'nope' not found"):  # checked by pymeshlab
         ms.apply_skingim_encode(skinning="nope")
-    with pytest.raises(pml.PyMeshLabException, match=r"bones: 600 is out of range \[1, 512\]"):
+    with pytest.raises(pml.PyMeshLabException, match=r"bones: 600 is out of range \[0, 512\]"):
         ms.apply_skingim_encode(bones=600)  # (0 is automatic: `skingim.codec.stages.bones`)
     with pytest.raises(pml.PyMeshLabException, match="input_path: no such file"):
         ms.apply_skingim_decode(input_path="/nonexistent/x.sgim")

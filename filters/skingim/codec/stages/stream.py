@@ -241,9 +241,13 @@ def coded_segment(sk, rest: RestStage, a: int, P: np.ndarray, coding: tuple[int,
                   cache: dict | None = None) -> tuple[bytes, dict, SegmentResiduals]:
     """(pose bytes, header, residuals over the decoded poses) of the segment starting at frame a:
     fitted and coded with `coding` (`pose_coding`), or taken from `cache` (filled by the basis
-    training, its residuals already computed)."""
+    training, its residuals already computed). A cached segment of other frames is not reused: the
+    training of an open-ended stream (`encode_stream`) sees only its first frames, so its last
+    segment can be a head of the stream's."""
     if cache is not None and a in cache:
-        return cache.pop(a)
+        hit = cache.pop(a)
+        if len(hit[2].P) == len(P):
+            return hit
     R, T = sk.poses(a, P)
     bits, centers = coding
     pose_bytes, header = encode_poses(R, T, bits=bits, centers=centers)

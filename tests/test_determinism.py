@@ -9,6 +9,7 @@ encoder held its pools to one thread. The golden files pin the bytes across CPUs
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -76,3 +77,45 @@ def test_portable_floats_absorb_last_bit_noise():
     np.testing.assert_allclose(a, x, rtol=2.0 ** -23)  # within a float32 step
     assert all(len(repr(v)) <= 16 for v in a.tolist())  # short decimals in the JSON
     assert portable(0.1) == pytest.approx(0.1, rel=1e-7) and isinstance(portable(0.1), float)
+
+
+READ_AND_ENCODE = r"""
+import hashlib, json, sys
+import numpy as np
+from threadpoolctl import threadpool_info
+from skingim.codec.encoder import encode_animation
+from skingim.io import load_animation
+
+np.ones((4, 4)) @ np.ones((4, 4))  # load the BLAS, to report its kernel
+digests = {"kernel": [p.get("architecture") for p in threadpool_info() if p["internal_api"] == "openblas"]}
+for path in sys.argv[2:]:
+    anim = load_animation(path)
+    sk = anim.skeleton
+    digests[path] = hashlib.sha256(b"".join(np.ascontiguousarray(x).tobytes()
+                                            for x in (anim.P, anim.rest_pose, sk.R, sk.T))).hexdigest()
+encode_animation(load_animation(sys.argv[2]), sys.argv[1], target_error=0.3)
+print(json.dumps(digests))
+"""
+
+
+def test_skinned_readers_and_their_files_do_not_depend_on_the_blas_kernel(datasets, tmp_path):
+    """glTF skins are evaluated in float64 through BLAS (matrix chains, inverses): before the readers
+    snapped their results to a float32 grid, RiggedFigure's and CesiumMan's frames differed by up to
+    4e-15 between OpenBLAS's Haswell and Prescott kernels, and so did the files (RiggedFigure at 0.3 %:
+    5,430 and 5,434 bytes). Both kernels read the same frames, rest pose and skin, and write the same
+    file."""
+    if not {"avx2", "fma"} <= set(open("/proc/cpuinfo").read().split()):
+        pytest.skip("the Haswell kernel needs AVX2 and FMA")
+    assets = [datasets / "riggedfigure" / "RiggedFigure.glb", datasets / "cesiumman" / "CesiumMan.glb"]
+    runs = {}
+    for kernel in ("Haswell", "Prescott"):
+        out = tmp_path / f"{kernel}.sgim"
+        env = {**os.environ, "OPENBLAS_CORETYPE": kernel}
+        r = subprocess.run([sys.executable, "-c", READ_AND_ENCODE, str(out), *map(str, assets)], env=env,
+                           check=True, capture_output=True, text=True, timeout=600)
+        runs[kernel] = (json.loads(r.stdout.strip().splitlines()[-1]), out.read_bytes())
+    (a, file_a), (b, file_b) = runs["Haswell"], runs["Prescott"]
+    if not a["kernel"] or a["kernel"] == b["kernel"]:
+        pytest.skip(f"numpy's BLAS is not an OpenBLAS with both kernels: {a['kernel']}, {b['kernel']}")
+    assert a == {**b, "kernel": a["kernel"]}
+    assert len(file_a) > 1000 and file_a == file_b

@@ -136,10 +136,13 @@ def test_cesiumman_skin(datasets):
     np.testing.assert_allclose(s.W.sum(axis=1), 1.0, atol=1e-12)
     assert (s.W > 0).sum(axis=1).max() <= 4
     assert s.parents[0] == -1 and np.all(s.parents[1:] >= 0)
-    # Baked frames are linear blend skinning of the bind pose.
+    # Baked frames are linear blend skinning of the bind pose, to the float32 grid the reader snaps
+    # frames, rest pose and transforms to (steps of 2^-23 x 1.45 here: `_float32_values`)
+    step = 2.0 ** (np.floor(np.log2(np.abs(a.P).max())) - 23)
+    np.testing.assert_array_equal(np.rint(a.P / step) * step, a.P)
     for k in (0, 30, 58):
         Pk = np.einsum("ij,jab,ib->ia", s.W, s.R[k], a.rest) + s.W @ s.T[k]
-        np.testing.assert_allclose(a.P[k], Pk, atol=1e-12)
+        np.testing.assert_allclose(a.P[k], Pk, atol=8 * step)
     # The Z_UP root makes the walking man stand along +y, about 1.45 units tall.
     height = np.ptp(a.P[0], axis=0)
     assert height.argmax() == 1 and 1.4 < height[1] < 1.5

@@ -111,6 +111,8 @@ def load_animation(path, *, fps: float | None = None, lazy: bool = False, mesh=N
         raise SkingimError(f"{path}: unknown animation format (expected a folder, .tar.gz, .npz, .glb, "
                            ".gltf, .md2, .abc, .usd/.usda/.usdc/.usdz, .fbx, .pc2, .mdd, .obj, .ply, .off "
                            "or .stl)")
+    if lower.endswith((".glb", ".gltf", ".abc", ".fbx", *USD_SUFFIXES)):
+        _float32_values(anim)
     if mesh is not None and not lower.endswith((".pc2", ".mdd")):
         raise SkingimError(f"{path}: --mesh gives the rest mesh of a point cache (.pc2, .mdd), not of "
                            f"a {path.suffix or 'folder'} input")
@@ -121,6 +123,39 @@ def load_animation(path, *, fps: float | None = None, lazy: bool = False, mesh=N
         anim.fps = check_fps(fps, f"{path} (--fps)")
     anim.fps = check_fps(anim.fps, str(path))
     return anim
+
+
+def _float32_values(anim: Animation) -> None:
+    """Snap the values a reader computed (skinned or transformed frames, the rest pose, the skin's
+    transforms and bind mesh, the normals) to a grid of float32 precision, in place.
+
+    These readers evaluate skins and transform chains in float64 with BLAS and LAPACK (matrix
+    products, inverses), whose last bits depend on the CPU's kernels (FMA or not): CesiumMan's and
+    RiggedFigure's frames differed between OpenBLAS's Haswell and Prescott kernels by up to 4e-15,
+    and so did the bounding box and error threshold in the file. The noise is absolute (of the
+    operands' size), so each array is snapped to multiples of the float32 step of its largest
+    value (2^-23 of it, a power of two: exact), the precision the source stores and engines skin in.
+    The values are then the same on every machine unless one lies within the noise of a grid
+    boundary (about 1 in 10^8)."""
+    def snap(x, scale=None):
+        if x is None:
+            return None
+        x = np.asarray(x, dtype=np.float64)
+        big = float(np.max(np.abs(x), initial=0.0)) if scale is None else scale
+        if not np.isfinite(big) or big <= 0:
+            return x
+        step = 2.0 ** (np.floor(np.log2(big)) - 23)
+        return np.rint(x / step) * step
+
+    P = np.asarray(anim.P, dtype=np.float64)
+    rest = None if anim.rest is None else np.asarray(anim.rest, dtype=np.float64)
+    size = max(float(np.max(np.abs(P), initial=0.0)), 0.0 if rest is None else float(np.max(np.abs(rest))))
+    anim.P, anim.rest = snap(P, size), snap(rest, size)
+    sk = anim.skeleton
+    if sk is not None:
+        sk.R, sk.T, sk.rest, sk.bind = snap(sk.R, 1.0), snap(sk.T, size), snap(sk.rest), snap(sk.bind, size)
+    if anim.surface is not None and anim.surface.normals is not None:
+        anim.surface.normals = snap(anim.surface.normals, 1.0)
 
 
 def _rate(fps, path: Path) -> float | None:

@@ -250,10 +250,12 @@ def write_markdown(rows: list, prov: dict, out: Path, command: str, png: str | N
         "reordering; *draco* is `--compress draco` (`skingim.export.pack`: the mesh in "
         "KHR_draco_mesh_compression, morph targets and animation in EXT_meshopt_compression by "
         "meshoptimizer's encoder), measured the same way, three.js decoding its Draco mesh; *usdc* is "
-        "checked on UsdSkel's own baked points. The meshopt and draco glbs are the first of their "
-        "quantizations (`GLTFPACK_LADDER`, `PACK_LADDER`, cheapest first) whose three.js positions keep the "
-        "bound. Normals are written when the input has them (`--normals auto`; the vertex caches have "
-        "none, CesiumMan has). *.sgim* is `skingim encode "
+        "checked on UsdSkel's own baked points. The meshopt glb is the first of its quantizations "
+        "(`GLTFPACK_LADDER`, cheapest first) whose three.js positions keep the bound; the draco glb the "
+        "smallest that keeps it of the packings its search tried (`PACK_LADDER`, each rung also with "
+        "morphs fitted tighter by its quantization share; docs/export.md). Normals are written when "
+        "the input has them (`--normals auto`; the vertex caches have none, CesiumMan has). *.sgim* "
+        "is `skingim encode "
         "--target-error` with the encoder's defaults (CesiumMan: with its JPEG, as the glb); Draco is "
         "every frame coded alone at the fewest quantization bits that keep the bound.",
         "",

@@ -148,7 +148,7 @@ class EncodeSettings:
         48, "Bones",
         "bones of the skinning decomposition (ignored with a skeleton); 0: automatic, the count that "
         "makes the file smallest at the error bound, searched from 48 on a ladder of counts half an "
-        "octave apart, never larger than the 48-bone file, 2.5 to 9 times the encoding time "
+        "octave apart, never larger than the 48-bone file, 3 to 11 times the encoding time "
         "(`skingim.codec.stages.bones`, results/bones.md; auto on the command line)",
         "int", 1, 512, off=0, group="skeleton", auto=True)
     skeleton: Any = _opt(

@@ -176,7 +176,7 @@ def test_encode_help_groups_the_options_default_pipeline_first():
     assert desc.index("input's own vertices") < desc.index("geometry image")
     gim = text.index("geometry image and DT video (the paper's pipeline")
     assert text.index("\n  --width WIDTH ") > gim and text.index("\n  --codec {") > gim
-    assert text.index("\n  --target-error PCT ") < text.index("\n  --bones BONES ") < gim
+    assert text.index("\n  --target-error PCT ") < text.index("\n  --bones N|auto ") < gim
     named = [n for names in SECTIONS.values() for n in names]
     assert sorted(named) == sorted(name for name, _, _ in options())  # each option in one section
     assert "error bound and quality:" in _help("batch")

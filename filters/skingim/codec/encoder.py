@@ -129,7 +129,8 @@ def _bone_search(anim: Animation, out_path: Path, s: EncodeSettings, report, blo
 
     t0 = time.perf_counter()
     n = anim.n_vertices
-    # the geometry image's skinning maps hold max_bones(8) bones at 8 bits; the vertex weights any
+    # the geometry image's skinning maps hold max_bones(8) bones at 8 bits; the vertex domain's weights
+    # any count the option allows
     hi = int(next(opt.hi for name, _, opt in options() if name == "bones"))
     most = hi if s.vertex_domain else max_bones(s.map_bits or 8)
     head = blocks if not open_ended else (lambda per: frame_blocks(anim.P, per))

@@ -297,6 +297,7 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
     from skingim.codec.encoder import encode_animation
     from skingim.codec.vertex_order import in_output_order
     from skingim.container import ContainerReader
+    from skingim.errors import SkingimError
     from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     a = load(dataset, frames)
@@ -324,7 +325,12 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
     with tempfile.TemporaryDirectory(prefix="skingim-repro-") as tmp:
         path = Path(tmp) / "x.sgim"
         t0 = time.perf_counter()
-        summary = encode_animation(a, path, **kw)
+        try:
+            summary = encode_animation(a, path, **kw)
+        except SkingimError as exc:  # a bound the encoder says it cannot reach is a result, kept
+            if target_error is None or "cannot reach" not in str(exc):
+                raise
+            return {"unreached": str(exc), "seconds": time.perf_counter() - t0}
         out["seconds_encode"] = time.perf_counter() - t0
         out["summary"] = {k: v for k, v in summary.items() if k != "output"}
         with ContainerReader(path) as r:

@@ -75,10 +75,12 @@ def _ours_row(ds, params, res, anim) -> dict:
     label = f"W={s['width']}" + (f" crf {s['quality']}" if params.get("quality") else "")
     if params.get("target_error") is not None:
         label = f"target {params['target_error']} (W={s['width']})"
+    # the input's own images (CesiumMan's JPEG) are left out, as no other method codes them
+    size = s["bytes_total"] - s.get("bytes_images", 0)
     return {"dataset": ds, "method": "ours", "group": group, "label": label, "width": s["width"],
             "height": s["height"], "codec": s["codec"], "quality": s.get("quality"),
-            "bpvf": s["bpvf_total"], "bpvf_stream": s["bpvf_stream"], "total_bytes": s["bytes_total"],
-            "ratio_vs_ply": compression_ratio(ply * k, s["bytes_total"]),
+            "bpvf": s.get("bpvf_total_without_images", s["bpvf_total"]), "bpvf_stream": s["bpvf_stream"],
+            "total_bytes": size, "ratio_vs_ply": compression_ratio(ply * k, size),
             "ratio_rest_vs_ply": s["ratio_rest_vs_ply"], "ratio_stream_vs_ply": s["ratio_stream_vs_ply"],
             "stream_kBps": s["stream_kBps"], "bytes_dt": res["bytes_dt"],
             "basis_components": s.get("basis_components", 0),
@@ -120,6 +122,8 @@ def collect(datasets, frames, jobs) -> tuple[list, dict]:
         raw[(kind, json.dumps(p, sort_keys=True))] = res
         if kind == "scene":  # measured against its own reading of the source: no npz needed
             rows.append(_scene_row(ds, p, res))
+            continue
+        if kind == "ours" and "unreached" in res:  # the encoder's one line: no point on the curve
             continue
         anim = R.load(ds, frames)
         if kind == "ours":
@@ -441,7 +445,8 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
               f"frames (all frames up to {R.HD_FRAMES}, else {R.HD_FRAMES} evenly spaced; "
               f"{R.HD_FRAMES_WIDE} at W = 512, where MeshLab samples are capped at {R.HD_SAMPLE_CAP:,} "
               "per direction). Rates: bpvf over the input's vertex count, everything the decoder "
-              "needs included; ratios against one binary PLY frame of the input "
+              "needs included but the input's own image files (CesiumMan's JPEG, which no other method "
+              "codes); ratios against one binary PLY frame of the input "
               "(`skingim.metrics.ply_frame_bytes`). All rows: [runs.csv](runs.csv).\n")
     # ---- Table 1
     t1_body, t1_csv = [], []
@@ -585,6 +590,16 @@ def write_report(out: Path, datasets, frames, jobs, failures, seconds) -> None:
         for ds, what in missing.items():
             counts = {w: what.count(w) for w in dict.fromkeys(what)}
             md.append(f"- {ds}: " + ", ".join(f"{w} x{c}" if c > 1 else w for w, c in counts.items()))
+        md.append("")
+    unreached = [(json.loads(key), res["unreached"]) for (kind, key), res in raw.items()
+                 if kind == "ours" and "unreached" in res]
+    if unreached:
+        md.append("## Bounds the encoder says it cannot reach\n")
+        md.append("`--target-error B` refused in one line (no file written); the curves have no point "
+                  "there.\n")
+        for p, msg in sorted(unreached, key=lambda x: (x[0]["dataset"], -x[0]["target_error"])):
+            md.append(f"- {p['dataset']}, connectivity {p.get('connectivity', 'gim')}, "
+                      f"{p['target_error']} %: {msg.split(': ', 1)[-1]}")
         md.append("")
     if failures:
         md.append("## Failed jobs\n")

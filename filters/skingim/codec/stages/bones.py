@@ -6,7 +6,7 @@ pose bytes per frame (6 numbers a bone) and more weight bytes, and leave a small
 residual, so fewer corrections and basis bytes; where the balance lies depends on the animation and
 the bound (horse_gallop at 0.3 %: 48 bones 45.3 kB, 32 and 64 bones 49 kB; elastic_cow at 0.1 %: 96
 bones 11 % smaller than 48). The search therefore encodes, and the decomposition dominates the cost
-(horse_gallop, 48 bones: 19.5 s of the 21 s static conversion), so:
+(horse_gallop, 48 bones: 3.2 s of the 3.8 s static conversion, `make bench`), so:
 
 1. quick sizes: each candidate of `LADDER` is encoded with a quick decomposition (`QUICK_ITERATIONS`
    alternations instead of 10, `QUICK_INIT_ITERATIONS` reassignment rounds per split stage instead

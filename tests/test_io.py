@@ -137,7 +137,7 @@ def test_cesiumman_skin(datasets):
     assert (s.W > 0).sum(axis=1).max() <= 4
     assert s.parents[0] == -1 and np.all(s.parents[1:] >= 0)
     # Baked frames are linear blend skinning of the bind pose, to the float32 grid the reader snaps
-    # frames, rest pose and transforms to (steps of 2^-23 x 1.45 here: `_float32_values`)
+    # frames, rest pose and transforms to (`_float32_values`: 2^-23 here, the step of [1, 2))
     step = 2.0 ** (np.floor(np.log2(np.abs(a.P).max())) - 23)
     np.testing.assert_array_equal(np.rint(a.P / step) * step, a.P)
     for k in (0, 30, 58):

@@ -63,7 +63,8 @@ QUANTIZATION_EXT = "KHR_mesh_quantization"  # the morph targets as integers
 class PackBits:
     """The quantization of a compact glb: Draco position bits, the quaternion filter's bits, the
     exponential filter's mantissa bits for translations, and how many bits finer than the position
-    grid the morph targets' grid is (0: the same grid, as gltfpack puts them on its position grid)."""
+    grid the morph targets' grid is (0: the same grid, as gltfpack puts them on its position grid;
+    -1: twice as coarse)."""
 
     position: int = 11
     rotation: int = 12
@@ -77,9 +78,12 @@ class PackBits:
 
 # tried cheapest first until three.js's positions of the file keep the bound (skingim.export.api)
 # (the position bits first: they cost the most and take the largest share of the error)
+# (12, 11, 16, -1): the morphs on a grid twice as coarse as the 12-bit positions', the joints finer;
+# on chicken_crossing at 0.3 % (99 targets) 484,544 bytes at 0.277 %, where (12, 10, 14, 0) needed
+# 100 targets and 575,668 bytes: the targets' bytes fall faster with their grid than the error rises
 PACK_LADDER = tuple(PackBits(p, r, t, f) for p, r, t, f in (
-    (10, 9, 12, 0), (11, 9, 12, 0), (11, 10, 13, 0), (12, 10, 14, 0), (12, 12, 16, 0), (12, 12, 16, 1),
-    (14, 12, 16, 1), (16, 14, 20, 2)))
+    (10, 9, 12, 0), (11, 9, 12, 0), (11, 10, 13, 0), (12, 11, 16, -1), (12, 10, 14, 0), (12, 12, 16, 0),
+    (12, 12, 16, 1), (14, 12, 16, 1), (16, 14, 20, 2)))
 
 
 def _f32(x) -> float:
@@ -296,14 +300,14 @@ class _Doc:
 
 def mesh_scale(rig: Rig, bits: PackBits) -> tuple[float, float]:
     """(s, step): the morph targets' grid step (bind units), the Draco position step of the rig's
-    box or 2^-morph_fine of it (coarser only where a target would exceed a short), and the unit the
+    box times 2^-morph_fine (coarser still where a target would exceed a short), and the unit the
     mesh is stored in, s = step (positions X / s, the inverse bind matrices scale by s): a target is
     integers, q steps. (1, 0) without morph targets."""
     top = float(np.abs(rig.morphs).max()) if rig.n_morphs else 0.0
     if top <= 0:
         return 1.0, 0.0
     size = float(np.ptp(rig.X, axis=0).max()) or 1.0
-    step = max(size / ((1 << int(bits.position)) - 1) / (1 << int(bits.morph_fine)), top / 32767.0)
+    step = max(size / ((1 << int(bits.position)) - 1) / 2.0 ** int(bits.morph_fine), top / 32767.0)
     return step, step
 
 

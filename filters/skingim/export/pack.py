@@ -79,7 +79,7 @@ class PackBits:
 # tried cheapest first until three.js's positions of the file keep the bound (skingim.export.api)
 # (the position bits first: they cost the most and take the largest share of the error)
 # (12, 11, 16, -1): the morphs on a grid twice as coarse as the 12-bit positions', the joints finer;
-# on chicken_crossing at 0.3 % (99 targets) 484,544 bytes at 0.277 %, where (12, 10, 14, 0) needed
+# on chicken_crossing at 0.3 % 484,436 bytes at 0.272 % (99 targets), where (12, 10, 14, 0) needed
 # 100 targets and 575,668 bytes: the targets' bytes fall faster with their grid than the error rises
 PACK_LADDER = tuple(PackBits(p, r, t, f) for p, r, t, f in (
     (10, 9, 12, 0), (11, 9, 12, 0), (11, 10, 13, 0), (12, 11, 16, -1), (12, 10, 14, 0), (12, 12, 16, 0),

@@ -297,7 +297,7 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
     from skingim.codec.encoder import encode_animation
     from skingim.codec.vertex_order import in_output_order
     from skingim.container import ContainerReader
-    from skingim.errors import SkingimError
+    from skingim.errors import BoundUnreachable
     from skingim.metrics import kg_error, max_vertex_error_pct, mean_vertex_error_pct
 
     a = load(dataset, frames)
@@ -327,9 +327,7 @@ def job_ours(dataset: str, frames: int | None = None, width: int | None = None, 
         t0 = time.perf_counter()
         try:
             summary = encode_animation(a, path, **kw)
-        except SkingimError as exc:  # a bound the encoder says it cannot reach is a result, kept
-            if target_error is None or "cannot reach" not in str(exc):
-                raise
+        except BoundUnreachable as exc:  # a bound the encoder says it cannot reach is a result, kept
             return {"unreached": str(exc), "seconds": time.perf_counter() - t0}
         out["seconds_encode"] = time.perf_counter() - t0
         out["summary"] = {k: v for k, v in summary.items() if k != "output"}

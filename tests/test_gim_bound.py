@@ -64,7 +64,7 @@ def test_a_plane_is_resampled_exactly_and_a_bump_is_not():
 
 
 def test_width_search_reaches_the_goal_and_stops_when_hopeless():
-    from skingim.errors import SkingimError
+    from skingim.errors import BoundUnreachable
 
     V, F = _grid(41, bump=0.3)
     r64 = resampling_distance(generate_gim(V, F, 64, adapt=False), F, [V])
@@ -78,7 +78,8 @@ def test_width_search_reaches_the_goal_and_stops_when_hopeless():
     assert r <= 0.7 * r64 and r == seen[w] and built[0].width == w
     assert w > 64  # 64 misses the goal, so the chosen width is larger
     assert all(seen[x] > 0.7 * r64 for x in seen if x < w)  # every smaller width tried misses the goal
-    with pytest.raises(SkingimError, match="cannot reach the error bound .* within the maximum width 256"):
+    with pytest.raises(BoundUnreachable,
+                       match="cannot reach the error bound .* within the maximum width 256"):
         width_for_bound(build, F, [V], r64 / 1000, 64, max_width=256)
 
 

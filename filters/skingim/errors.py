@@ -11,3 +11,8 @@ class SkingimError(ValueError):
 
 class FormatError(SkingimError):
     """A file that is truncated, corrupted, of a wrong version or missing a member."""
+
+
+class BoundUnreachable(SkingimError):
+    """An error bound the encoder cannot reach with the settings given (connectivity gim at a bound
+    its geometry image cannot resample within): a result to report, not a fault."""

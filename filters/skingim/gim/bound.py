@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from skingim.errors import SkingimError
+from skingim.errors import BoundUnreachable
 from skingim.gim.sample import sample_vertex_attribute
 
 __all__ = ["BOUND_SHARE", "BOUND_MARGIN", "surface_points", "point_mesh_distance", "resampling_distance",
@@ -171,8 +171,8 @@ def width_for_bound(build, F: np.ndarray, frames, bound: float, start: int, *, m
 
     Raises
     ------
-    SkingimError when even max_width leaves r above share * bound, or when r at a smaller width is so
-    far above it that no width up to max_width can reach it (the message gives r at the last width).
+    BoundUnreachable when even max_width leaves r above share * bound, or when r at a smaller width is
+    so far above it that no width up to max_width can reach it (the message gives r at the last width).
     """
     goal = share * float(bound)
     frames = [np.asarray(X, dtype=np.float64) for X in frames]
@@ -217,7 +217,7 @@ def width_for_bound(build, F: np.ndarray, frames, bound: float, start: int, *, m
                 break
             lo = nxt
         if hi is None:
-            raise SkingimError(
+            raise BoundUnreachable(
                 f"connectivity gim cannot reach the error bound {bound / unit:.3g} % within the maximum "
                 f"width {max_width}: at width {lo} the geometry image's resampling alone is "
                 f"{tried[lo][0] / unit:.3g} % (at most {share * 100:.0f} % of the bound may go to it)")
